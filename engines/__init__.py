@@ -1,0 +1,27 @@
+"""Engine adapters: the same wiper system built in each physics engine.
+
+`REGISTRY` maps a variant name to its adapter; tests and the CLI iterate it.
+"""
+
+from __future__ import annotations
+
+from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
+
+REGISTRY: dict[str, Engine] = {}
+
+
+def get(name: str) -> Engine:
+    """The adapter registered as ``name``.
+
+    Raises
+    ------
+    ValueError
+        When ``name`` is not registered; the message lists the valid names.
+    """
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"engine must be one of {sorted(REGISTRY)}, got {name!r}") from None
+
+
+__all__ = ["FRICTION_MODES", "PROFILES", "REGISTRY", "Capabilities", "Engine", "RunSpec", "get"]

@@ -1,0 +1,206 @@
+"""The one interface every engine adapter implements.
+
+The base class does the bookkeeping once (argument checks, the initial state, timing,
+turning a crash or a NaN into a failed `Trajectory`); an adapter only builds its model and
+steps it in `_run`.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.util
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from reference import Scenario, Trajectory
+
+__all__ = ["FRICTION_MODES", "PROFILES", "Capabilities", "Engine", "RunSpec"]
+
+#: Friction modes: one coefficient (kinetic or static), the emulated switch of the paper's
+#: law (eq. 1, 15), or the engine's own static/kinetic model.
+FRICTION_MODES = ("kinetic", "static", "switch", "native")
+#: Settings profiles: what a new user gets, and the best settings found.
+PROFILES = ("default", "tuned")
+#: The coarsest step accepted: the natural period must be resolved by this many steps.
+MIN_STEPS_PER_NATURAL_PERIOD = 20
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What an adapter can represent.
+
+    Attributes
+    ----------
+    native_static_kinetic : bool
+        The engine models mu_s != mu_k itself (friction mode ``"native"``).
+    friction_modes : tuple of str
+        The modes `simulate` accepts.
+    normal_force : bool
+        The trajectory carries a normal force (contact models).
+    stick_flag : bool
+        The trajectory carries the engine's own stick flag.
+    notes : str
+        Anything the engine cannot model faithfully, in words.
+    """
+
+    native_static_kinetic: bool
+    friction_modes: tuple[str, ...]
+    normal_force: bool = False
+    stick_flag: bool = False
+    notes: str = ""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Validated arguments of one `Engine.simulate` call, handed to `Engine._run`."""
+
+    scenario: Scenario
+    t_end: float
+    dt: float
+    x0: float
+    v0: float
+    friction: str
+    profile: str
+    record_every: int
+
+    @property
+    def steps(self) -> int:
+        """Number of steps of size dt to reach t_end (the last one may end past it)."""
+        return int(np.ceil(self.t_end / self.dt - 1e-9))
+
+    @property
+    def mu_start(self) -> float:
+        """The single coefficient a constant-friction mode uses (or the switch starts with)."""
+        s = self.scenario
+        return s.mu_k if self.friction == "kinetic" else s.mu_s
+
+
+class Engine(ABC):
+    """Base class of the engine adapters.
+
+    Subclasses set `name`, `package` (import name of the engine), `distribution` (its
+    PyPI name, for the version) and `capabilities`, and implement `_run`.
+    """
+
+    name: ClassVar[str]
+    package: ClassVar[str]
+    distribution: ClassVar[str]
+    capabilities: ClassVar[Capabilities]
+
+    def available(self) -> bool:
+        """True when the engine package is installed (it is not imported)."""
+        return importlib.util.find_spec(self.package) is not None
+
+    @property
+    def version(self) -> str:
+        """Installed version of the engine package, or ``"not installed"``."""
+        try:
+            return importlib.metadata.version(self.distribution)
+        except importlib.metadata.PackageNotFoundError:
+            return "not installed"
+
+    def simulate(
+        self,
+        scenario: Scenario,
+        *,
+        t_end: float,
+        dt: float,
+        x0: float | None = None,
+        v0: float | None = None,
+        friction: str = "switch",
+        profile: str = "tuned",
+        record_every: int = 1,
+    ) -> Trajectory:
+        """Run the engine on ``scenario`` from t = 0 to ``t_end`` with step ``dt``.
+
+        Parameters
+        ----------
+        scenario : Scenario
+            The system.
+        t_end, dt : float
+            End time and step [s]; dt must resolve the natural period (at least
+            20 steps per period).
+        x0, v0 : float, optional
+            Initial block position and velocity; by default relative rest at x_b(0).
+        friction : str
+            One of ``capabilities.friction_modes``.
+        profile : {"default", "tuned"}
+            The engine's defaults, or the best settings found.
+        record_every : int
+            Keep every n-th step (>= 1).
+
+        Returns
+        -------
+        Trajectory
+            ``status == "failed"`` with a message when the engine diverged or crashed.
+
+        Raises
+        ------
+        ValueError
+            For arguments out of range (named, with the expected and actual value).
+        """
+        spec = self._validate(scenario, t_end, dt, x0, v0, friction, profile, record_every)
+        meta: dict[str, Any] = {
+            "source": self.name,
+            "engine": self.package,
+            "version": self.version,
+            "variant": self.name,
+            "profile": profile,
+            "friction_mode": friction,
+            "dt": dt,
+            "steps": spec.steps,
+            "record_every": record_every,
+        }
+        start = time.perf_counter()
+        try:
+            traj = self._run(spec, meta)
+        except Exception as exc:  # an engine crash is a finding, not a suite killer
+            meta["wall_time"] = time.perf_counter() - start
+            return Trajectory.failed(scenario, f"{type(exc).__name__}: {exc}", **meta)
+        traj.meta["wall_time"] = time.perf_counter() - start
+        if traj.ok and not all(
+            np.all(np.isfinite(a)) for a in (traj.x, traj.v, traj.friction)
+        ):
+            return Trajectory.failed(scenario, "non-finite state (diverged)", **traj.meta)
+        return traj
+
+    def _validate(
+        self,
+        scenario: Scenario,
+        t_end: float,
+        dt: float,
+        x0: float | None,
+        v0: float | None,
+        friction: str,
+        profile: str,
+        record_every: int,
+    ) -> RunSpec:
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        if not (np.isfinite(t_end) and t_end > 0):
+            raise ValueError(f"t_end must be a finite time > 0 s, got {t_end!r}")
+        dt_max = scenario.period_n / MIN_STEPS_PER_NATURAL_PERIOD
+        if not (np.isfinite(dt) and 0 < dt <= dt_max):
+            raise ValueError(
+                f"dt must be in (0, {dt_max:.3g}] s (natural period / "
+                f"{MIN_STEPS_PER_NATURAL_PERIOD}), got {dt!r}"
+            )
+        if friction not in self.capabilities.friction_modes:
+            raise ValueError(
+                f"friction must be one of {list(self.capabilities.friction_modes)} for "
+                f"{self.name}, got {friction!r}"
+            )
+        if profile not in PROFILES:
+            raise ValueError(f"profile must be one of {list(PROFILES)}, got {profile!r}")
+        if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+        x, v = scenario.initial_state(x0, v0)
+        return RunSpec(scenario, float(t_end), float(dt), x, v, friction, profile, record_every)
+
+    @abstractmethod
+    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        """Build the model, step it, and return the recorded trajectory with ``meta``."""

@@ -1,0 +1,10 @@
+"""The exact reference: the stick-slip oscillator on a harmonically moving plate.
+
+Everything here follows Barsotti, Bennati et al., "A Simple Mechanical Model for a Wiper
+Blade Sliding and Sticking Over a Windscreen" (equation numbers cited in docstrings).
+"""
+
+from .scenario import Scenario
+from .trajectory import PHASE_NAMES, SLIDE_NEG, SLIDE_POS, STICK, Trajectory
+
+__all__ = ["PHASE_NAMES", "SLIDE_NEG", "SLIDE_POS", "STICK", "Scenario", "Trajectory"]
