@@ -5,6 +5,18 @@ Blade Sliding and Sticking Over a Windscreen" (equation numbers cited in docstri
 """
 
 from .scenario import Scenario
+from .solver import Event, Phase, Solution, solve
 from .trajectory import PHASE_NAMES, SLIDE_NEG, SLIDE_POS, STICK, Trajectory
 
-__all__ = ["PHASE_NAMES", "SLIDE_NEG", "SLIDE_POS", "STICK", "Scenario", "Trajectory"]
+__all__ = [
+    "PHASE_NAMES",
+    "SLIDE_NEG",
+    "SLIDE_POS",
+    "STICK",
+    "Event",
+    "Phase",
+    "Scenario",
+    "Solution",
+    "Trajectory",
+    "solve",
+]

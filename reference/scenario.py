@@ -55,7 +55,7 @@ class Scenario:
     >>> s = Scenario.wiper()
     >>> round(s.alpha, 6), round(s.Omega, 6), round(s.eta, 6)
     (111.4, 0.007, 0.666667)
-    >>> Scenario.from_dimensionless(3.0, 0.5, 2 / 3).mu_k
+    >>> round(Scenario.from_dimensionless(3.0, 0.5, 2 / 3).mu_k, 12)
     0.4
     """
 
@@ -110,8 +110,12 @@ class Scenario:
         and load default to the paper's wiper blade (section 5).
         """
         for name, value in (("alpha", alpha), ("Omega", Omega), ("eta", eta)):
-            _require(name, value, isinstance(value, int | float) and math.isfinite(value),
-                     "a finite number")
+            _require(
+                name,
+                value,
+                isinstance(value, int | float) and math.isfinite(value),
+                "a finite number",
+            )
         _require("alpha", alpha, alpha >= 0, ">= 0")
         _require("Omega", Omega, Omega > 0, "> 0")
         _require("eta", eta, 0 <= eta <= 1, "in [0, 1]")

@@ -77,7 +77,9 @@ class Trajectory:
         for name in ("x", "v", "x_b", "v_b", "friction", "phase", "normal", "stuck"):
             arr = getattr(self, name)
             if arr is not None and len(arr) != n:
-                raise ValueError(f"Trajectory.{name} must have len(t) = {n} samples, got {len(arr)}")
+                raise ValueError(
+                    f"Trajectory.{name} must have len(t) = {n} samples, got {len(arr)}"
+                )
         if self.status not in ("ok", "failed"):
             raise ValueError(f"Trajectory.status must be 'ok' or 'failed', got {self.status!r}")
 
@@ -85,8 +87,18 @@ class Trajectory:
     def failed(cls, scenario: Scenario, message: str, **meta: Any) -> Trajectory:
         """An empty trajectory that records why a run produced nothing usable."""
         empty = np.empty(0)
-        return cls(scenario, empty, empty, empty, empty, empty, empty, meta=meta,
-                   status="failed", message=message)
+        return cls(
+            scenario,
+            empty,
+            empty,
+            empty,
+            empty,
+            empty,
+            empty,
+            meta=meta,
+            status="failed",
+            message=message,
+        )
 
     @property
     def ok(self) -> bool:
