@@ -162,9 +162,7 @@ class Engine(ABC):
             meta["wall_time"] = time.perf_counter() - start
             return Trajectory.failed(scenario, f"{type(exc).__name__}: {exc}", **meta)
         traj.meta["wall_time"] = time.perf_counter() - start
-        if traj.ok and not all(
-            np.all(np.isfinite(a)) for a in (traj.x, traj.v, traj.friction)
-        ):
+        if traj.ok and not all(np.all(np.isfinite(a)) for a in (traj.x, traj.v, traj.friction)):
             return Trajectory.failed(scenario, "non-finite state (diverged)", **traj.meta)
         return traj
 

@@ -37,7 +37,7 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def stick_exit(alpha, Om, lam, tau_s, tau_limit):  # type: ignore[no-untyped-def]
+def stick_exit(alpha, Om, lam, tau_s, tau_limit):
     """End of a stick that began at ``tau_s`` with offset ``lam`` (eqs. 7, 11, 12a/b).
 
     During a stick the friction needed is f(tau) = alpha (1 - Omega^2) sin(Omega tau)
@@ -81,7 +81,7 @@ def stick_exit(alpha, Om, lam, tau_s, tau_limit):  # type: ignore[no-untyped-def
 
 
 @_jit
-def slide_state(eta, sf, tau_s, xi_s, v_s, tau):  # type: ignore[no-untyped-def]
+def slide_state(eta, sf, tau_s, xi_s, v_s, tau):
     """Position and velocity in a slide with friction ``sf * eta`` (eq. 14).
 
     xi'' + xi = sf eta gives xi = sf eta + c1 cos(theta) + c2 sin(theta),
@@ -95,7 +95,7 @@ def slide_state(eta, sf, tau_s, xi_s, v_s, tau):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _slide_end(alpha, Om, eta, sf, tau_s, xi_s, v_s, from_rest, tau_limit):  # type: ignore[no-untyped-def]
+def _slide_end(alpha, Om, eta, sf, tau_s, xi_s, v_s, from_rest, tau_limit):
     """First zero of the relative velocity strictly after the start of a slide.
 
     u(tau) = xi'(tau) - alpha Omega cos(Omega tau) is a sum of two sinusoids (frequencies
@@ -157,7 +157,7 @@ def _slide_end(alpha, Om, eta, sf, tau_s, xi_s, v_s, from_rest, tau_limit):  # t
 
 
 @_jit
-def next_transition(alpha, Om, eta, kind, tau_s, xi_s, v_s, lam, from_rest, tau_limit):  # type: ignore[no-untyped-def]
+def next_transition(alpha, Om, eta, kind, tau_s, xi_s, v_s, lam, from_rest, tau_limit):
     """The end of the current phase and the phase that follows it.
 
     Parameters
@@ -198,7 +198,7 @@ def next_transition(alpha, Om, eta, kind, tau_s, xi_s, v_s, lam, from_rest, tau_
 
 
 @_jit
-def run_phases(alpha, Om, eta, tau_end, kind, tau_s, xi_s, v_s, lam, from_rest, out):  # type: ignore[no-untyped-def]
+def run_phases(alpha, Om, eta, tau_end, kind, tau_s, xi_s, v_s, lam, from_rest, out):
     """Follow the motion to ``tau_end``, writing each *new* phase into ``out``.
 
     ``out`` is a (capacity, 6) array of rows (tau_s, kind, xi_s, v_s, lam, from_rest).
@@ -230,7 +230,7 @@ def run_phases(alpha, Om, eta, tau_end, kind, tau_s, xi_s, v_s, lam, from_rest, 
 @_jit
 def poincare(
     alpha, Om, eta, tau0, kind, xi_s, v_s, lam, from_rest, sections, stick_time, stick_starts
-):  # type: ignore[no-untyped-def]
+):
     """Follow the motion surface period by surface period (a Poincare section).
 
     Writes the state (xi, xi') at tau0 + n T_b, n = 0..N, into the rows of ``sections``
