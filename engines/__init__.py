@@ -6,8 +6,10 @@
 from __future__ import annotations
 
 from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
+from .pymunk_adapter import PymunkEngine
 
 REGISTRY: dict[str, Engine] = {}
+REGISTRY["pymunk"] = PymunkEngine()
 
 
 def get(name: str) -> Engine:
