@@ -1,0 +1,195 @@
+"""The same checks for every registered engine x variant x friction mode x profile.
+
+Each case is short -- a quarter of a surface period of the stick-slip case at dt = 2e-5
+(~240 steps, a slip and part of a slide) -- so the whole matrix runs in seconds; the
+accuracy bars live in the per-engine tests.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import engines
+from engines import PROFILES, REGISTRY, Engine
+from reference import Scenario, Trajectory
+
+SCENARIO = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
+T_END = 0.25 * SCENARIO.period_b
+DT = 2e-5
+#: The tolerance where an engine should reproduce a value it was given or
+#: computed twice: a few ulps of the problem's scales (x_s ~ 2 mm, A omega_b ~ 2 m/s).
+X_TOL = 1e-12 * SCENARIO.x_s
+V_TOL = 1e-12 * SCENARIO.amplitude * SCENARIO.omega_b
+CASES = [
+    pytest.param(name, mode, profile, id=f"{name}-{mode}-{profile}")
+    for name, engine in REGISTRY.items()
+    for mode in engine.capabilities.friction_modes
+    for profile in PROFILES
+]
+ARRAYS = ("t", "x", "v", "x_b", "v_b", "friction")
+OPTIONAL = ("phase", "normal", "stuck")
+
+
+def _engine(name: str) -> Engine:
+    engine = engines.get(name)
+    if not engine.available():
+        pytest.skip(f"{name}: engine package {engine.package!r} is not installed")
+    return engine
+
+
+def _run(name: str, mode: str, profile: str, **kwargs: object) -> Trajectory:
+    traj = _engine(name).simulate(
+        SCENARIO,
+        t_end=T_END,
+        dt=DT,
+        friction=mode,
+        profile=profile,
+        **kwargs,  # type: ignore[arg-type]
+    )
+    assert traj.ok, traj.message
+    return traj
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[tuple[str, str, str], Trajectory]:
+    """One plain run per case, shared by the checks that only read it."""
+    return {}
+
+
+def _plain(
+    runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
+) -> Trajectory:
+    case = (name, mode, profile)
+    if case not in runs:
+        runs[case] = _run(name, mode, profile)
+    return runs[case]
+
+
+@pytest.mark.parametrize(("name", "mode", "profile"), CASES)
+def test_output_is_finite_with_consistent_shapes(
+    runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
+) -> None:
+    traj = _plain(runs, name, mode, profile)
+    n = len(traj.t)
+    assert n >= 2
+    for key in ARRAYS:
+        arr = getattr(traj, key)
+        assert arr.shape == (n,), key
+        assert np.all(np.isfinite(arr)), key
+    for key in OPTIONAL:
+        arr = getattr(traj, key)
+        assert arr is None or arr.shape == (n,), key
+    if traj.normal is not None:
+        assert np.all(np.isfinite(traj.normal))
+    assert (traj.normal is not None) == _engine(name).capabilities.normal_force
+    for key in ("engine", "version", "variant", "profile", "friction_mode", "dt", "steps"):
+        assert key in traj.meta, key
+    assert (traj.meta["variant"], traj.meta["friction_mode"], traj.meta["profile"]) == (
+        name,
+        mode,
+        profile,
+    )
+    assert traj.meta["wall_time"] > 0
+
+
+@pytest.mark.parametrize(("name", "mode", "profile"), CASES)
+def test_time_is_monotonic_on_the_step_grid(
+    runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
+) -> None:
+    """t starts at 0, grows by dt and covers [0, t_end] to within one step."""
+    t = _plain(runs, name, mode, profile).t
+    assert t[0] == 0.0
+    np.testing.assert_allclose(np.diff(t), DT, rtol=1e-9)  # dt * k in floating point
+    assert T_END - DT < t[-1] < T_END + DT
+
+
+@pytest.mark.parametrize(("name", "mode", "profile"), CASES)
+def test_rerun_is_identical(
+    runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
+) -> None:
+    """Determinism: the same call gives the same numbers, bit for bit."""
+    first = _plain(runs, name, mode, profile)
+    again = _run(name, mode, profile)
+    for key in ARRAYS + OPTIONAL:
+        a, b = getattr(first, key), getattr(again, key)
+        assert (a is None) == (b is None), key
+        if a is not None:
+            np.testing.assert_array_equal(a, b, err_msg=key)
+
+
+@pytest.mark.parametrize(("name", "mode", "profile"), CASES)
+def test_default_initial_state_is_relative_rest(
+    runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
+) -> None:
+    """Same convention as `reference.solve`: x = x_b(0), v = x_b'(0) at t = 0."""
+    traj = _plain(runs, name, mode, profile)
+    assert abs(traj.x[0] - SCENARIO.plate_position(0.0)) <= X_TOL
+    assert abs(traj.v[0] - SCENARIO.plate_velocity(0.0)) <= V_TOL
+
+
+@pytest.mark.parametrize(("name", "mode", "profile"), CASES)
+def test_explicit_initial_state_is_honoured(name: str, mode: str, profile: str) -> None:
+    """A sliding start away from the plate point (0.5 x_s, a third of the plate's speed)."""
+    x0, v0 = 0.5 * SCENARIO.x_s, SCENARIO.amplitude * SCENARIO.omega_b / 3
+    traj = _run(name, mode, profile, x0=x0, v0=v0)
+    assert abs(traj.x[0] - x0) <= X_TOL
+    assert abs(traj.v[0] - v0) <= V_TOL
+    assert np.all(np.isfinite(traj.x))
+
+
+@pytest.mark.parametrize(("name", "mode", "profile"), CASES)
+def test_record_every_keeps_every_nth_step(
+    runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
+) -> None:
+    """Recording is not physics: the samples are those of the full run at every 3rd step."""
+    every = 3
+    full = _plain(runs, name, mode, profile)
+    thin = _run(name, mode, profile, record_every=every)
+    np.testing.assert_allclose(np.diff(thin.t), every * DT, rtol=1e-9)
+    assert T_END - every * DT < thin.t[-1] < T_END + every * DT
+    n = min(len(thin.t), len(full.t[::every]))
+    assert n >= len(thin.t) - 1  # at most the last sample lies past the full run's end
+    np.testing.assert_array_equal(thin.t[:n], full.t[::every][:n])
+    np.testing.assert_allclose(thin.x[:n], full.x[::every][:n], rtol=0, atol=X_TOL)
+    np.testing.assert_allclose(thin.v[:n], full.v[::every][:n], rtol=0, atol=V_TOL)
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_bad_input_is_a_value_error(name: str) -> None:
+    engine = _engine(name)
+    too_coarse = SCENARIO.period_n / 10
+    for kwargs, match in (
+        ({"dt": too_coarse}, "dt must be in"),
+        ({"t_end": 0.0}, "t_end must be"),
+        ({"friction": "no-such-mode"}, "friction must be one of"),
+        ({"profile": "no-such-profile"}, "profile must be one of"),
+        ({"record_every": 0}, "record_every must be"),
+    ):
+        args: dict[str, object] = {"t_end": T_END, "dt": DT, **kwargs}
+        with pytest.raises(ValueError, match=match):
+            engine.simulate(SCENARIO, **args)  # type: ignore[arg-type]
+
+
+def test_registry_has_the_issue_variants() -> None:
+    assert {"mujoco-joint", "mujoco-contact", "pymunk"} <= set(REGISTRY)
+
+
+def test_unknown_engine_lists_the_valid_names() -> None:
+    with pytest.raises(ValueError, match="engine must be one of") as info:
+        engines.get("no-such-engine")
+    for name in REGISTRY:
+        assert name in str(info.value)
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_missing_package_reads_unavailable(name: str) -> None:
+    """`available()` looks the package up without importing it; one that is not installed
+    is unavailable, and the registry tests skip it with the reason (see `_engine`)."""
+    absent = type(
+        "Absent",
+        (type(REGISTRY[name]),),
+        {"package": "stickslip_absent_engine", "distribution": "stickslip-absent-engine"},
+    )()
+    assert not absent.available()
+    assert absent.version == "not installed"
