@@ -6,9 +6,12 @@
 from __future__ import annotations
 
 from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
+from .mujoco_adapter import MujocoContact, MujocoJoint
 from .pymunk_adapter import PymunkEngine
 
 REGISTRY: dict[str, Engine] = {}
+REGISTRY["mujoco-joint"] = MujocoJoint()
+REGISTRY["mujoco-contact"] = MujocoContact()
 REGISTRY["pymunk"] = PymunkEngine()
 
 

@@ -1,0 +1,529 @@
+"""MuJoCo adapters: the wiper system on a real, actuated plate, two ways to model friction.
+
+Both variants drive a heavy plate body on a slide joint with a ``pid`` actuator (position
+and velocity setpoints plus a feedforward force) so that it follows x_b = A sin(omega_b t)
+on the discrete path of MuJoCo's semi-implicit Euler step; the block is pulled to the
+origin by a linear spring of stiffness k.
+
+- ``mujoco-joint``: the block is a child body on a slide joint *relative to the plate*
+  whose ``frictionloss`` is the dry-friction bound mu N; the spring is a fixed tendon over
+  the plate and block joints, i.e. on the block's absolute position.
+- ``mujoco-contact``: the block is a box on slide-x and slide-z joints resting on a plate
+  box, pressed by gravity and a constant actuator force P; friction is MuJoCo's contact
+  friction, the normal force the contact's.
+
+MuJoCo has one friction coefficient. ``"kinetic"`` and ``"static"`` keep it constant and
+run in C through `mujoco.rollout`; ``"switch"`` emulates the paper's law (eqs. 1, 15) in
+a stepping loop: mu_s while stuck, mu_k while sliding, a stick beginning only where the
+friction needed to stick is within the kinetic bound.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reference import Scenario, Trajectory
+
+from .base import Capabilities, Engine, RunSpec
+
+__all__ = ["SLIP_CHECKS", "MujocoContact", "MujocoJoint"]
+
+FloatArray = NDArray[np.float64]
+
+#: Ways to switch from mu_s to mu_k at the onset of a slide (see `_switch_loop`).
+SLIP_CHECKS = ("redo", "predict")
+#: Plate mass over block mass: heavy enough that the block's reaction barely moves it.
+PLATE_MASS_RATIO = 1e4
+#: Plate servo bandwidth times dt. Semi-implicit Euler keeps the critically damped servo
+#: stable up to about 1; 0.2 leaves margin while the stiffness M (0.2/dt)^2 holds the
+#: plate within ~1e-7 x_s of x_b under the block's reaction (measured).
+PLATE_BANDWIDTH_DT = 0.2
+#: A friction force within this relative distance of its bound counts as saturated
+#: (sliding). The Newton solver and the NoSlip sweep clamp friction at the bound to
+#: rounding; a held stick stays further from it than 1e-6 except at the instant it slips.
+SATURATION_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where the recorded quantities live in MuJoCo's state and sensor vectors."""
+
+    qpos: int  # offset of qpos in the full-physics state
+    qvel: int  # offset of qvel
+    nstate: int
+
+
+class _MujocoEngine(Engine):
+    """The bookkeeping both variants share: controls, rollout, the switch loop, output."""
+
+    package = "mujoco"
+    distribution = "mujoco"
+
+    def __init__(self, *, slip_check: str = "redo") -> None:
+        if slip_check not in SLIP_CHECKS:
+            raise ValueError(f"slip_check must be one of {list(SLIP_CHECKS)}, got {slip_check!r}")
+        self.slip_check = slip_check
+
+    # --- what a variant defines ---------------------------------------------------------
+
+    #: Plate mass seen by the servo's feedforward (plate plus what it carries) / block mass.
+    carried_mass_ratio: ClassVar[float]
+
+    @abstractmethod
+    def xml(self, scenario: Scenario, dt: float, profile: str, mu: float) -> str:
+        """The MJCF model for one run with friction coefficient ``mu``."""
+
+    @abstractmethod
+    def set_mu(self, model: Any, scenario: Scenario, mu: float) -> None:
+        """Change the friction coefficient of a compiled model in place."""
+
+    @abstractmethod
+    def initial_qpos_qvel(
+        self, model: Any, spec: RunSpec
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """qpos, qvel and a solver warmstart (qacc) for the run's initial state."""
+
+    @abstractmethod
+    def block_state(self, qpos: FloatArray, qvel: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Absolute block position and velocity from stacked qpos, qvel rows."""
+
+    @abstractmethod
+    def forces(
+        self, scenario: Scenario, x: FloatArray, sensordata: FloatArray
+    ) -> tuple[FloatArray, FloatArray | None]:
+        """Friction on the block and normal force (or None) from stacked sensor rows."""
+
+    # --- the run --------------------------------------------------------------------------
+
+    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        import mujoco
+        from mujoco import rollout
+
+        s, dt = spec.scenario, spec.dt
+        model = mujoco.MjModel.from_xml_string(self.xml(s, dt, spec.profile, spec.mu_start))
+        data = mujoco.MjData(model)
+        qpos0, qvel0, warm = self.initial_qpos_qvel(model, spec)
+        layout = _layout(model)
+        state0 = np.zeros(layout.nstate)
+        state0[layout.qpos : layout.qpos + model.nq] = qpos0
+        state0[layout.qvel : layout.qvel + model.nv] = qvel0
+        # One extra step: the sensors of step i describe the state before it (t_i), so
+        # N + 1 steps give the forces at every sample t_0 .. t_N.
+        nstep = spec.steps + 1
+        control = self.controls(s, dt, nstep)
+        if spec.friction == "switch":
+            states, sensors, counts = self._switch_loop(model, data, spec, state0, warm, control)
+            meta.update(counts)
+        else:
+            states, sensors = rollout.rollout(
+                model, data, state0, control[None], initial_warmstart=warm[None]
+            )
+            states, sensors = states[0], sensors[0]
+        states = np.vstack([state0, states[:-1]])
+        return self._trajectory(spec, meta, layout, states, sensors)
+
+    def bare_steps_per_second(
+        self, scenario: Scenario, *, t_end: float, dt: float, friction: str, profile: str
+    ) -> float:
+        """Steps per second of the bare engine on this adapter's model, for the benchmark.
+
+        The same model, initial state and controls as `simulate`, stepped the leanest way
+        the mode allows: one `mujoco.rollout` call for a constant friction, a Python loop
+        of ``ctrl`` writes and `mujoco.mj_step` calls for ``"switch"`` (which must step in
+        Python to change the friction between steps). Nothing is recorded.
+        """
+        import mujoco
+        from mujoco import rollout
+
+        spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
+        model = mujoco.MjModel.from_xml_string(self.xml(scenario, dt, profile, spec.mu_start))
+        data = mujoco.MjData(model)
+        qpos, qvel, warm = self.initial_qpos_qvel(model, spec)
+        control = self.controls(scenario, dt, spec.steps)
+        start = time.perf_counter()
+        if friction == "switch":
+            data.qpos[:], data.qvel[:], data.qacc_warmstart[:] = qpos, qvel, warm
+            ctrl, step = data.ctrl, mujoco.mj_step
+            for row in control:
+                ctrl[:] = row
+                step(model, data)
+        else:
+            layout = _layout(model)
+            state = np.zeros(layout.nstate)
+            state[layout.qpos : layout.qpos + model.nq] = qpos
+            state[layout.qvel : layout.qvel + model.nv] = qvel
+            rollout.rollout(model, data, state, control[None], initial_warmstart=warm[None])
+        return spec.steps / (time.perf_counter() - start)
+
+    def controls(self, scenario: Scenario, dt: float, nstep: int) -> FloatArray:
+        """Plate servo inputs (position, velocity setpoints, feedforward) for each step.
+
+        The setpoints are the discrete path of semi-implicit Euler through x_b(t_i): the
+        velocity entering step i is the backward secant (x_b(t_i) - x_b(t_{i-1})) / dt
+        (the exact x_b'(0) at i = 0), and the feedforward is the carried mass times the
+        change of that velocity over the step, so a plate on the path stays on it.
+        """
+        t = np.arange(nstep + 1) * dt
+        xb = scenario.plate_position(t)
+        vel = np.empty(nstep + 1)
+        vel[0] = scenario.plate_velocity(0.0)
+        vel[1:] = np.diff(xb) / dt
+        carried = self.carried_mass_ratio * scenario.mass
+        ff = carried * np.diff(vel) / dt
+        return np.column_stack([xb[:-1], vel[:-1], ff])
+
+    def _switch_loop(
+        self,
+        model: Any,
+        data: Any,
+        spec: RunSpec,
+        state0: FloatArray,
+        warm: FloatArray,
+        control: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, dict[str, int]]:
+        """Step with mu_s while stuck and mu_k while sliding (paper, eqs. 1 and 15).
+
+        - Stuck (bound F_s): with ``slip_check="redo"`` a step whose friction saturates at
+          F_s is the step in which the slide begins; it is undone and taken again with
+          mu_k. With ``"predict"`` the friction needed to stick at the end of the step,
+          m x_b'' + k x (eq. 6), is checked against F_s before it, and the step is taken
+          with mu_k when it exceeds it.
+        - Sliding (bound F_k): MuJoCo holds the block once the friction it needs is within
+          F_k, so it sticks only where eq. (15) allows; when the engine holds it (friction
+          off the bound) and the friction needed to stick there, m x_b'' + k x, is within
+          F_k the stick is granted and the bound raised to F_s. A zero of the relative
+          velocity that needs more than F_k is a reversal: the bound stays F_k.
+
+        The static bound applies from the first instant of a run from relative rest.
+        """
+        import mujoco
+
+        s = spec.scenario
+        m, k, w2 = s.mass, s.stiffness, s.omega_b**2
+        amp, wb, dt = s.amplitude, s.omega_b, spec.dt
+        nstep = len(control)
+        nstate = len(state0)
+        mu_s, mu_k = s.mu_s, s.mu_k
+        spec_phys = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        states = np.empty((nstep, nstate))
+        sensors = np.empty((nstep, model.nsensordata))
+        mujoco.mj_setState(model, data, state0, spec_phys)
+        data.qacc_warmstart[:] = warm
+        data.ctrl[:] = control[0]
+        mujoco.mj_forward(model, data)  # sensors of the initial state, for a first check
+        redo = self.slip_check == "redo"
+        saved = np.empty(nstate)
+        saved_warm = np.empty(model.nv)
+        stuck = spec.v0 == float(s.plate_velocity(0.0))
+        self.set_mu(model, s, mu_s if stuck else mu_k)
+        slips = sticks = redone = 0
+        ctrl, step, get, set_ = data.ctrl, mujoco.mj_step, mujoco.mj_getState, mujoco.mj_setState
+        for i in range(nstep):
+            ctrl[:] = control[i]
+            if stuck and redo:
+                get(model, data, saved, spec_phys)
+                saved_warm[:] = data.qacc_warmstart
+            elif stuck:
+                t1 = (i + 1) * dt
+                x1 = self._block_x(data) + amp * (math.sin(wb * t1) - math.sin(wb * i * dt))
+                if abs(-m * w2 * amp * math.sin(wb * t1) + k * x1) > mu_s * self._normal(s, data):
+                    self.set_mu(model, s, mu_k)
+                    stuck, slips = False, slips + 1
+            step(model, data)
+            friction, normal = self._friction_normal(s, data)
+            if stuck and abs(friction) >= mu_s * normal * (1 - SATURATION_TOL):
+                stuck, slips = False, slips + 1
+                self.set_mu(model, s, mu_k)
+                if redo:
+                    set_(model, data, saved, spec_phys)
+                    data.qacc_warmstart[:] = saved_warm
+                    step(model, data)
+                    redone += 1
+            elif not stuck and abs(friction) < mu_k * normal * (1 - SATURATION_TOL):
+                t1 = (i + 1) * dt
+                needed = -m * w2 * amp * math.sin(wb * t1) + k * self._block_x(data)
+                if abs(needed) <= mu_k * normal:
+                    stuck, sticks = True, sticks + 1
+                    self.set_mu(model, s, mu_s)
+            get(model, data, states[i], spec_phys)
+            sensors[i] = data.sensordata
+        return (
+            states,
+            sensors,
+            {"switch_slips": slips, "switch_sticks": sticks, "redone_steps": redone},
+        )
+
+    @abstractmethod
+    def _block_x(self, data: Any) -> float:
+        """Absolute block position in a live MjData."""
+
+    @abstractmethod
+    def _friction_normal(self, scenario: Scenario, data: Any) -> tuple[float, float]:
+        """Friction on the block and normal force of the last step, from a live MjData."""
+
+    @abstractmethod
+    def _normal(self, scenario: Scenario, data: Any) -> float:
+        """The normal force the stick bound of the next step is scaled with."""
+
+    def _trajectory(
+        self,
+        spec: RunSpec,
+        meta: dict[str, Any],
+        layout: _Layout,
+        states: FloatArray,
+        sensors: FloatArray,
+    ) -> Trajectory:
+        s = spec.scenario
+        keep = slice(None, None, spec.record_every)
+        states, sensors = states[keep], sensors[keep]
+        t = states[:, 0]
+        qpos = states[:, layout.qpos : layout.qvel]
+        qvel = states[:, layout.qvel : layout.qvel + (layout.qvel - layout.qpos)]
+        x, v = self.block_state(qpos, qvel)
+        friction, normal = self.forces(s, x, sensors)
+        x_b, v_b = qpos[:, 0], qvel[:, 0]
+        track = np.abs(x_b - s.plate_position(t))
+        meta["plate_tracking_error"] = float(track.max())
+        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        if normal is not None:
+            meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
+        return Trajectory(s, t, x, v, x_b.copy(), v_b.copy(), friction, None, normal, None, meta)
+
+
+def _layout(model: Any) -> _Layout:
+    import mujoco
+
+    size = mujoco.mj_stateSize
+    qpos = size(model, mujoco.mjtState.mjSTATE_TIME)
+    qvel = qpos + size(model, mujoco.mjtState.mjSTATE_QPOS)
+    return _Layout(qpos, qvel, size(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+
+
+def _plate_xml(scenario: Scenario, dt: float) -> tuple[str, str]:
+    """Plate inertial and pid actuator attributes, both scaled to the block and dt."""
+    mass = PLATE_MASS_RATIO * scenario.mass
+    wc = PLATE_BANDWIDTH_DT / dt
+    inertial = f'<inertial pos="0 0 0" mass="{mass!r}" diaginertia="1 1 1"/>'
+    actuator = (
+        f'<pid name="plate" joint="plate" kp="{mass * wc * wc!r}" kv="{2 * mass * wc!r}"'
+        ' input="pos vel ff"/>'
+    )
+    return inertial, actuator
+
+
+class MujocoJoint(_MujocoEngine):
+    """Block on a slide joint relative to the plate, dry friction as joint ``frictionloss``."""
+
+    name = "mujoco-joint"
+    capabilities = Capabilities(
+        native_static_kinetic=False,
+        friction_modes=("kinetic", "static", "switch"),
+        normal_force=False,
+        stick_flag=False,
+        notes=(
+            "One friction coefficient (frictionloss = mu N); mu_s != mu_k only by switching "
+            "frictionloss at run time. The normal force is implicit (no contact)."
+        ),
+    )
+    # The plate row of the mass matrix carries the block too.
+    carried_mass_ratio = PLATE_MASS_RATIO + 1.0
+
+    def xml(self, scenario: Scenario, dt: float, profile: str, mu: float) -> str:
+        s = scenario
+        inertial, actuator = _plate_xml(s, dt)
+        if profile == "tuned":
+            # Euler (MuJoCo's default) is kept: implicitfast and RK4 were less accurate
+            # here. One NoSlip sweep re-solves the friction row without regularisation,
+            # which removes the creep of the soft frictionloss constraint during a stick.
+            option = f'<option timestep="{dt!r}" integrator="Euler" noslip_iterations="1"/>'
+            # Friction rows are first order: solref[0] is the decay time of a residual
+            # slip velocity, here the shortest refsafe allows (2 dt); solimp[0] = 0.99 is
+            # the impedance, close to a hard constraint.
+            friction = f'solreffriction="{2 * dt!r} 1" solimpfriction="0.99 0.99 0.001"'
+        else:
+            option = f'<option timestep="{dt!r}"/>'
+            friction = ""
+        return f"""<mujoco model="wiper-joint">
+  {option}
+  <worldbody>
+    <body name="plate">
+      <joint name="plate" type="slide" axis="1 0 0"/>
+      {inertial}
+      <body name="block">
+        <joint name="block" type="slide" axis="1 0 0" frictionloss="{mu * s.normal_force!r}"
+               {friction}/>
+        <inertial pos="0 0 0" mass="{s.mass!r}" diaginertia="1e-9 1e-9 1e-9"/>
+        <site name="block"/>
+      </body>
+    </body>
+  </worldbody>
+  <tendon>
+    <fixed name="spring" stiffness="{s.stiffness!r}" springlength="0">
+      <joint joint="plate" coef="1"/>
+      <joint joint="block" coef="1"/>
+    </fixed>
+  </tendon>
+  <actuator>{actuator}</actuator>
+  <sensor><accelerometer name="block_acc" site="block"/></sensor>
+</mujoco>"""
+
+    def set_mu(self, model: Any, scenario: Scenario, mu: float) -> None:
+        model.dof_frictionloss[1] = mu * scenario.normal_force
+
+    def initial_qpos_qvel(
+        self, model: Any, spec: RunSpec
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        s = spec.scenario
+        xb, vb = float(s.plate_position(0.0)), float(s.plate_velocity(0.0))
+        return np.array([xb, spec.x0 - xb]), np.array([vb, spec.v0 - vb]), np.zeros(model.nv)
+
+    def block_state(self, qpos: FloatArray, qvel: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return qpos[:, 0] + qpos[:, 1], qvel[:, 0] + qvel[:, 1]
+
+    def forces(
+        self, scenario: Scenario, x: FloatArray, sensordata: FloatArray
+    ) -> tuple[FloatArray, FloatArray | None]:
+        # The frictionloss force is the block row of qfrc_constraint: m a = f - k x, with
+        # a the block's absolute acceleration as MuJoCo's accelerometer reports it.
+        return scenario.mass * sensordata[:, 0] + scenario.stiffness * x, None
+
+    def _block_x(self, data: Any) -> float:
+        return float(data.qpos[0] + data.qpos[1])
+
+    def _friction_normal(self, scenario: Scenario, data: Any) -> tuple[float, float]:
+        return float(data.qfrc_constraint[1]), scenario.normal_force
+
+    def _normal(self, scenario: Scenario, data: Any) -> float:
+        return scenario.normal_force
+
+
+class MujocoContact(_MujocoEngine):
+    """Block box resting on the plate box, dry friction as MuJoCo contact friction."""
+
+    name = "mujoco-contact"
+    capabilities = Capabilities(
+        native_static_kinetic=False,
+        friction_modes=("kinetic", "static", "switch"),
+        normal_force=True,
+        stick_flag=False,
+        notes=(
+            "One friction coefficient per geom (the contact takes the larger); mu_s != mu_k "
+            "only by switching geom_friction at run time. Soft contacts: the block sinks "
+            "into the plate and the normal force spikes at slip onsets."
+        ),
+    )
+    carried_mass_ratio = PLATE_MASS_RATIO
+    #: Block and plate half sizes [m]: the block deep enough that MuJoCo's default soft
+    #: contact (centimetres of penetration under a 0.7 N load on 0.47 g) cannot sink it
+    #: through, the plate long enough for the plate amplitude plus the block's travel.
+    BLOCK_HALF = (0.01, 0.01, 0.1)
+    PLATE_HALF_Y_Z = (0.05, 0.1)
+
+    def xml(self, scenario: Scenario, dt: float, profile: str, mu: float) -> str:
+        s = scenario
+        inertial, actuator = _plate_xml(s, dt)
+        bx, by, bz = self.BLOCK_HALF
+        py, pz = self.PLATE_HALF_Y_Z
+        px = 2 * s.amplitude + 20 * s.x_s + 1.0
+        if profile == "tuned":
+            # Elliptic cones (MuJoCo's recommended model; pyramidal measured the same);
+            # impratio 100 makes the friction rows 100x harder than the normal row (3 %
+            # smaller error than 1); one NoSlip sweep cuts the creep of a held stick from
+            # 6e-7 to 5e-8 x_s (the plate's tracking error).
+            option = (
+                f'<option timestep="{dt!r}" integrator="Euler" cone="elliptic" '
+                'impratio="100" noslip_iterations="1"/>'
+            )
+            # Contact time constant 5 dt, critically damped, impedance 0.99. MuJoCo's
+            # convex contact model lifts a sliding block (normal velocity ~ mu |v_rel|), so
+            # it hops at every slip onset: stiffer contacts (2-4 dt) hop harder and spike
+            # the normal force (to 150x N at 2 dt), softer ones (>= 6 dt) lag; 5 dt
+            # measured the smallest error on the stick-slip case (1.6e-2 x_s).
+            contact = f'solref="{5 * dt!r} 1" solimp="0.99 0.99 0.001"'
+        else:
+            option = f'<option timestep="{dt!r}"/>'
+            contact = ""
+        return f"""<mujoco model="wiper-contact">
+  {option}
+  <worldbody>
+    <body name="plate">
+      <joint name="plate" type="slide" axis="1 0 0"/>
+      {inertial}
+      <geom name="plate" type="box" size="{px!r} {py!r} {pz!r}" pos="0 0 {-pz!r}"
+            friction="{mu!r} 0.005 0.0001" {contact}/>
+    </body>
+    <body name="block">
+      <joint name="block_x" type="slide" axis="1 0 0" stiffness="{s.stiffness!r}"/>
+      <joint name="block_z" type="slide" axis="0 0 1"/>
+      <geom name="block" type="box" size="{bx!r} {by!r} {bz!r}" pos="0 0 {bz!r}"
+            mass="{s.mass!r}" friction="{mu!r} 0.005 0.0001" {contact}/>
+    </body>
+  </worldbody>
+  <actuator>
+    {actuator}
+    <motor name="load" joint="block_z"/>
+  </actuator>
+  <sensor><contact name="contact" body1="plate" body2="block" data="force" reduce="netforce"/>
+  </sensor>
+</mujoco>"""
+
+    def controls(self, scenario: Scenario, dt: float, nstep: int) -> FloatArray:
+        """The plate servo inputs and the load P pressing the block down."""
+        plate = super().controls(scenario, dt, nstep)
+        return np.column_stack([plate, np.full(nstep, -scenario.load)])
+
+    def set_mu(self, model: Any, scenario: Scenario, mu: float) -> None:
+        model.geom_friction[:, 0] = mu
+
+    def initial_qpos_qvel(
+        self, model: Any, spec: RunSpec
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The block settled on the plate under gravity and P (soft contacts sink in)."""
+        import mujoco
+        from mujoco import rollout
+
+        s = spec.scenario
+        data = mujoco.MjData(model)
+        layout = _layout(model)
+        # The rest penetration does not depend on the step, so the block settles for 20
+        # contact time constants (critically damped: a residual ~1e-7) in 400 steps of
+        # tc / 20, the plate's servo off (its gains are tuned to dt; nothing pushes it).
+        dt = model.opt.timestep
+        timeconst = max(model.geom_solref[0, 0], 2 * dt)
+        bias = model.actuator_biasprm[0].copy()
+        model.opt.timestep, model.actuator_biasprm[0] = timeconst / 20, 0.0
+        control = np.array([[0.0, 0.0, 0.0, -s.load]])
+        states, _ = rollout.rollout(model, data, np.zeros(layout.nstate), control[None], nstep=400)
+        model.opt.timestep, model.actuator_biasprm[0] = dt, bias
+        z = states[0, -1, layout.qpos + 2]
+        xb, vb = float(s.plate_position(0.0)), float(s.plate_velocity(0.0))
+        qpos, qvel = np.array([xb, spec.x0, z]), np.array([vb, spec.v0, 0.0])
+        data.qpos[:], data.qvel[:] = qpos, qvel
+        data.ctrl[:] = self.controls(s, model.opt.timestep, 1)[0]
+        mujoco.mj_forward(model, data)
+        return qpos, qvel, data.qacc.copy()
+
+    def block_state(self, qpos: FloatArray, qvel: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return qpos[:, 1], qvel[:, 1]
+
+    def forces(
+        self, scenario: Scenario, x: FloatArray, sensordata: FloatArray
+    ) -> tuple[FloatArray, FloatArray | None]:
+        # Net contact force of the plate on the block in the world frame (x, y, z).
+        return sensordata[:, 0].copy(), sensordata[:, 2].copy()
+
+    def _block_x(self, data: Any) -> float:
+        return float(data.qpos[1])
+
+    def _friction_normal(self, scenario: Scenario, data: Any) -> tuple[float, float]:
+        return float(data.sensordata[0]), float(data.sensordata[2])
+
+    def _normal(self, scenario: Scenario, data: Any) -> float:
+        return float(data.sensordata[2])
