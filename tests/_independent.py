@@ -265,9 +265,13 @@ class _Integrator:
         if res.status < 0:
             raise RuntimeError(f"solve_ivp failed: {res.message}")
         ode = res.sol
-        # Extrema of v_rel inside the slide: the ones on the sliding side are near misses
-        # of a stop; one on the other side means two crossings fell inside one step.
+        # The relative velocity is monotone between its extrema (the roots of a_rel), so
+        # the stop is the first such segment that ends on the other side of zero. The
+        # terminal event alone can miss it: two crossings may fall inside one step, or
+        # rounding at the start (where v_rel = 0) may hide the first sign change.
+        # Extrema left on the sliding side are near misses of a stop.
         end_tau = res.t_events[0][0] if len(res.t_events[0]) else None
+        lo = tau_a
         for t_ex in res.t_events[1]:
             if t_ex - tau_a < START_SKIP:  # eta = 1: a_rel starts at 0 at a slip
                 continue
@@ -275,15 +279,14 @@ class _Integrator:
                 break
             vr = float(ode(t_ex)[1] - p.d(t_ex, 1))
             if vr * sgn <= 0:
+                if lo == tau_a:
+                    raise RuntimeError(f"slide from tau = {tau_a!r} left against its sign")
                 end_tau = brentq(
-                    lambda t: float(ode(t)[1] - p.d(t, 1)),
-                    self._last_before(res.t, t_ex),
-                    t_ex,
-                    xtol=_XTOL,
-                    rtol=_BRENT_RTOL,
+                    lambda t: float(ode(t)[1] - p.d(t, 1)), lo, t_ex, xtol=_XTOL, rtol=_BRENT_RTOL
                 )
                 break
             self.margins.slide_touch = min(self.margins.slide_touch, abs(vr))
+            lo = t_ex
         end = self.tau_end if end_tau is None else float(end_tau)
         self.phases.append(_Phase(tau_a, end, "slide+" if sgn > 0 else "slide-", ode=ode))
         if end_tau is None:
@@ -294,11 +297,6 @@ class _Integrator:
         depth = a * a / (2 * abs(da)) if da != 0 else math.inf
         self.margins.slide_touch = min(self.margins.slide_touch, depth)
         return end, float(y[0]), float(y[1])
-
-    @staticmethod
-    def _last_before(ts: FloatArray, t: float) -> float:
-        """The last solver step point before t (where v_rel still had the sliding sign)."""
-        return float(ts[np.searchsorted(ts, t) - 1])
 
     def record(self, tau: float, kind: str, xi: float, u: float) -> bool:
         """Store an event; True when the event cap is reached."""
