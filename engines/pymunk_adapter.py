@@ -18,8 +18,9 @@ consistent with the solved velocity (the one the next step's forces act at, and 
 that tracks the plate exactly during a stick) is ``position + velocity * dt``. The
 ``"tuned"`` profile reports that position and starts the block from ``x0 - v0 * dt`` so
 that it is x0 at t = 0; the ``"default"`` profile does what a new user does -- start at
-``position = x0`` and report ``body.position`` -- which lags one step (measured: 1e-2 x_s
-of error on the stick-slip case at dt = 1e-5, against 1.3e-3 x_s). The reported
+``position = x0`` and report ``body.position`` -- which lags one step (measured on the
+stick-slip case at dt = 1e-5: 4.7e-3 x_s of error against 1.3e-3 x_s, and an apparent
+creep of 1.3e-2 x_s in continuous stick against ~1e-16 x_s). The reported
 velocities are the solved ones: the mean velocities of the step just taken, so the
 reported plate velocity is the secant the plate moved with (the relative velocity is
 exactly 0 in a stick).
@@ -32,13 +33,14 @@ step with a predictive check of the force needed to stick (see `_switch_rule`).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from reference import Trajectory
+from reference import Scenario, Trajectory
 
 from .base import Capabilities, Engine, RunSpec
 
@@ -206,6 +208,27 @@ class PymunkEngine(Engine):
                 f"switch_check must be one of {list(SWITCH_CHECKS)}, got {switch_check!r}"
             )
         self.switch_check = switch_check
+
+    def bare_steps_per_second(
+        self, scenario: Scenario, *, t_end: float, dt: float, friction: str, profile: str
+    ) -> float:
+        """Steps per second of bare pymunk on this adapter's model, for the benchmark.
+
+        The same model, start and plate drive as `simulate`, stepped by the loop a pymunk
+        user writes with the public API (plate velocity, load, ``space.step``); nothing is
+        read or recorded, no coefficient is switched.
+        """
+        spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
+        model = build_model(spec)
+        t = np.arange(spec.steps + 1, dtype=np.float64) * dt
+        plate_v = (np.diff(scenario.plate_position(t)) / dt).tolist()
+        plate, block, step, load = model.plate, model.block, model.space.step, (0.0, -scenario.load)
+        start = time.perf_counter()
+        for v_plate in plate_v:
+            plate.velocity = (v_plate, 0.0)
+            block.force = load
+            step(dt)
+        return spec.steps / (time.perf_counter() - start)
 
     def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
         from pymunk import cp, ffi
