@@ -6,14 +6,14 @@ thousand to ~1.4e5 steps (a fraction of a second each).
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 import pytest
 
+from compare.events import extract_events, segment
 from engines.pymunk_adapter import PymunkEngine, build_model
-from reference import Scenario, Trajectory
+from reference import STICK, Scenario, Trajectory
 from reference.solver import solve
 
 pytest.importorskip("pymunk")
@@ -29,43 +29,21 @@ CONTINUOUS_STICK = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
 #: and 1: the paper's law slides on (eq. 15); "mu_s at every stop" would stick there.
 REVERSAL = Scenario.from_dimensionless(2.0, 0.5, 0.5)
 
-#: Relative speed under which a pymunk sample is at rest, as a fraction of the speed scale
-#: max(A omega_b, x_s omega). Chipmunk's stick leaves the relative velocity at rounding
-#: level (the plate's reported velocity is the secant it moved with); a slide sample is
-#: at least one step of friction deceleration, F_k dt / m ~ 1e-3 of the scale, away.
+#: Relative speed under which a pymunk sample is at rest (for the friction check), as a
+#: fraction of the speed scale max(A omega_b, x_s omega). Chipmunk's stick leaves the
+#: relative velocity at rounding level (the plate's reported velocity is the secant it
+#: moved with); a slide sample is at least one step of friction deceleration,
+#: F_k dt / m ~ 1e-3 of the scale, away.
 REST_FRACTION = 1e-9
-#: A rest shorter than this many samples is a reversal: the solver stops the block for
-#: the one step in which the relative velocity changes sign.
-MIN_STICK_SAMPLES = 3
 
 
 def _reference(scenario: Scenario, traj: Trajectory) -> Trajectory:
     return solve(scenario, float(traj.t[-1])).sample(traj.t)
 
 
-def _runs(traj: Trajectory) -> list[str]:
-    """The phase sequence of a pymunk run: "stick", "slide+", "slide-" (module constants)."""
-    s = traj.scenario
-    scale = max(s.amplitude * s.omega_b, s.x_s * s.omega_n)
-    code = np.sign(traj.v_rel).astype(int)
-    code[np.abs(traj.v_rel) <= REST_FRACTION * scale] = 0
-    bounds = np.flatnonzero(np.diff(code)) + 1
-    starts, ends = np.r_[0, bounds], np.r_[bounds, len(code)]
-    names = {0: "stick", 1: "slide+", -1: "slide-"}
-    runs = [
-        names[code[a]]
-        for a, b in zip(starts, ends, strict=True)
-        if code[a] != 0 or b - a >= MIN_STICK_SAMPLES
-    ]
-    return [r for i, r in enumerate(runs) if i == 0 or r != runs[i - 1]]
-
-
-def _events(runs: list[str]) -> list[str]:
-    """Event kinds between consecutive phases, as the solver names them."""
-    kinds = []
-    for before, after in itertools.pairwise(runs):
-        kinds.append("slip" if before == "stick" else "stick" if after == "stick" else "reversal")
-    return kinds
+def _kinds(traj: Trajectory) -> list[str]:
+    """Event kinds of a run, from the harness's own event extraction."""
+    return [e.kind for e in extract_events(traj)]
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +60,7 @@ def test_stick_slip_accuracy(stick_slip: Trajectory) -> None:
 
 def test_stick_slip_events_kind_for_kind(stick_slip: Trajectory) -> None:
     sol = solve(STICK_SLIP, float(stick_slip.t[-1]))
-    assert _events(_runs(stick_slip)) == [e.kind for e in sol.events]
+    assert _kinds(stick_slip) == [e.kind for e in sol.events]
 
 
 def test_friction_and_normal_forces(stick_slip: Trajectory) -> None:
@@ -118,7 +96,7 @@ def test_wiper_stick_phases() -> None:
     traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
     sol = solve(s, float(traj.t[-1]))
     expected = sum(p.kind == "stick" for p in sol.phases)
-    assert _runs(traj).count("stick") == expected
+    assert len(segment(traj).runs(STICK)) == expected
 
 
 def test_reversal_follows_the_papers_law() -> None:
@@ -140,7 +118,7 @@ def test_reversal_follows_the_papers_law() -> None:
     for engine, matches in ((ENGINE, True), (VELOCITY_CHECK, False)):
         traj = engine.simulate(s, t_end=s.period_b, dt=DT)
         err = np.max(np.abs(traj.x - sol.sample(traj.t).x)) / s.x_s
-        assert (_events(_runs(traj)) == kinds) is matches, engine.switch_check
+        assert (_kinds(traj) == kinds) is matches, engine.switch_check
         assert (err < 0.01) if matches else (err > 0.05), f"{engine.switch_check}: {err:.3g}"
 
 
