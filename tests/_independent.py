@@ -279,7 +279,7 @@ class _Integrator:
                 break
             vr = float(ode(t_ex)[1] - p.d(t_ex, 1))
             if vr * sgn <= 0:
-                if lo == tau_a:
+                if (ode(lo)[1] - p.d(lo, 1)) * sgn <= 0:  # only from relative rest
                     raise RuntimeError(f"slide from tau = {tau_a!r} left against its sign")
                 end_tau = brentq(
                     lambda t: float(ode(t)[1] - p.d(t, 1)), lo, t_ex, xtol=_XTOL, rtol=_BRENT_RTOL
