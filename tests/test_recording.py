@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import shutil
+import socket
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -120,3 +122,41 @@ def test_refuses_to_overwrite(scene) -> None:
         write_recording(path, "case", reference, [], [])
     assert path.read_bytes() == before
     assert sorted(p.name for p in path.parent.iterdir()) == [path.name]  # no partial file
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+#: Chunks keep streaming into the viewer after `open` returns; 4 s drew every plot of this
+#: recording under Mesa's llvmpipe on the 2-core machine (1.5 s did not).
+SETTLE_S = 4.0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    not list(Path("/usr/share/vulkan/icd.d").glob("lvp_icd*.json")),
+    reason="no Vulkan driver: install Debian's mesa-vulkan-drivers (lavapipe)",
+)
+def test_headless_viewer_renders_every_view(scene, tmp_path: Path) -> None:
+    from rerun.experimental import ViewerClient
+
+    path = scene[0]
+    viewer = ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True)
+    try:
+        viewer.open(str(path))
+        deadline = time.monotonic() + 60
+        while viewer.get_state().loading and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(SETTLE_S)
+        png = viewer.take_screenshot(max_size=1600)
+        state = viewer.get_state()
+    finally:
+        viewer.quit()
+    (tmp_path / "viewer.png").write_bytes(png)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    # 3 columns (reference, the run, the failed run's log-only column) + the scenario.
+    assert len(state.views) == 7 + 8 + 8 + 1
+    assert [(v.name, v.reports) for v in state.views if v.reports] == []
