@@ -5,7 +5,7 @@ A threshold file is an array of ``[[check]]`` tables. Each names a metric column
 restricts the rows it applies to::
 
     [[check]]
-    metric = "x_err_max"        # a metric column
+    metric = "max_abs_err_xs"        # a metric column
     max = 0.05                  # fail when a matching row exceeds it
     engines = ["mujoco-joint"]  # optional filters: engine variants,
     modes = ["switch"]          # friction modes,
@@ -48,7 +48,7 @@ class Check:
     filters: dict[str, tuple[str, ...]]
 
     def describe(self) -> str:
-        """The check in words, e.g. ``x_err_max <= 0.05 [variant=pymunk]``."""
+        """The check in words, e.g. ``max_abs_err_xs <= 0.05 [variant=pymunk]``."""
         bounds = [f"{self.metric} <= {self.max:g}"] if self.max is not None else []
         bounds += [f"{self.metric} >= {self.min:g}"] if self.min is not None else []
         where = ", ".join(f"{col}={'|'.join(v)}" for col, v in self.filters.items())

@@ -1,0 +1,242 @@
+"""Suite files, the runner and the fail-on thresholds, on real engines and real files."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+from compare.report import ERROR_METRIC
+from compare.runner import InputError, OutputError, plan, run_suite, select_engines
+from compare.suite import SuiteError, default_suite_path, load_suite
+from compare.thresholds import ThresholdError, load_thresholds, violations
+from engines import REGISTRY
+from reference.maps import region
+
+#: A tiny suite: one short stick-slip scenario (region 3, 3 surface periods = 72 ms) on
+#: pymunk, the fastest engine, with two steps so that error vs dt has two points.
+TINY = """
+name = "tiny"
+[defaults]
+dt = [1e-4, 5e-5]
+engines = ["pymunk"]
+modes = ["switch", "kinetic"]
+profiles = ["tuned"]
+
+[[scenario]]
+name = "stick-slip"
+alpha = 3.0
+Omega = 0.4
+eta = 0.6666666666666666
+periods = 3
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "suite.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+class Interrupt:
+    """A `Progress` that presses Ctrl-C once ``after`` rows are on disk."""
+
+    def __init__(self, after: int) -> None:
+        self.after = after
+        self.rows: list[dict[str, Any]] = []
+
+    def start(self, total: int) -> None:
+        self.total = total
+
+    def running(self, label: str) -> None:
+        pass
+
+    def finished(self, row: dict[str, Any]) -> None:
+        self.rows.append(row)
+        if len(self.rows) == self.after:
+            raise KeyboardInterrupt
+
+
+# --- suite files ---------------------------------------------------------------------------
+
+
+def test_default_suite_covers_the_papers_cases() -> None:
+    suite = load_suite(default_suite_path())
+    by_name = {sc.name: sc for sc in suite.scenarios}
+    regions = {
+        name: int(region(sc.scenario.Omega, sc.scenario.alpha, sc.scenario.eta))
+        for name, sc in by_name.items()
+    }
+    assert regions == {
+        "wiper": 3,
+        "stick": 1,
+        "slide": 2,
+        "stick-slip": 3,
+        "bistable-stick": 4,
+        "bistable-slide": 4,
+        "resonant-locking": 1,
+    }
+    wiper = by_name["wiper"].scenario
+    assert (wiper.alpha, wiper.Omega, wiper.mass, wiper.load) == pytest.approx(
+        (111.4, 0.007, 4.7e-4, 0.7),
+        rel=1e-12,  # the section 5 values, up to rounding
+    )
+    assert by_name["wiper"].periods == 1
+    assert by_name["bistable-stick"].scenario.eta == by_name["bistable-slide"].scenario.eta == 0.2
+    assert by_name["bistable-slide"].v0 is not None and by_name["bistable-stick"].v0 is None
+    assert by_name["resonant-locking"].scenario.Omega == 1.0
+    assert all(len(sc.dts) >= 2 for sc in suite.scenarios)  # error vs dt needs two steps
+
+
+def test_initial_state_is_scaled_by_x_s_and_omega(tmp_path: Path) -> None:
+    text = TINY.replace("periods = 3", "periods = 3\nx0 = 0.5\nv0 = -2.0")
+    sc = load_suite(write(tmp_path, text)).scenarios[0]
+    s = sc.scenario
+    assert sc.x0_si == pytest.approx(0.5 * s.x_s, rel=1e-15)
+    assert sc.v0_si == pytest.approx(-2.0 * s.x_s * s.omega_n, rel=1e-15)
+    assert sc.t_end == pytest.approx(3 * s.period_b, rel=1e-15)
+    assert sc.dts == (5e-5, 1e-4)  # sorted, finest first
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (("alpha = 3.0", "alpha = [3.0"), ["suite.toml", "not valid TOML", "line"]),
+        (("alpha = 3.0", "alpha = 3.0\nbeta = 1"), ["'stick-slip'", "unknown field 'beta'"]),
+        (("alpha = 3.0", ""), ["'stick-slip'", "'alpha' is required"]),
+        (("alpha = 3.0", "alpha = 'big'"), ["'stick-slip'", "'alpha'", "'big'"]),
+        (("eta = 0.6666666666666666", "eta = 1.5"), ["'stick-slip'", "eta", "1.5"]),
+        (("dt = [1e-4, 5e-5]", "dt = [1e-3]"), ["'stick-slip'", "'dt'", "0.001"]),
+        (("periods = 3", "periods = 0"), ["'stick-slip'", "'periods'", "> 0"]),
+        (('engines = ["pymunk"]', 'engines = ["bullet"]'), ["'engines'", "'bullet'"]),
+        (('modes = ["switch", "kinetic"]', 'modes = ["sticky"]'), ["'modes'", "'sticky'"]),
+        (('name = "stick-slip"', 'name = "a/b"'), ["'name'", "'a/b'"]),
+        (("[defaults]", "[defaults]\nsteps = 3"), ["[defaults]", "'steps'"]),
+    ],
+)
+def test_bad_suite_files_name_the_file_scenario_and_field(
+    tmp_path: Path, edit: tuple[str, str], expected: list[str]
+) -> None:
+    assert edit[0] in TINY
+    path = write(tmp_path, TINY.replace(edit[0], edit[1], 1))
+    with pytest.raises(SuiteError) as err:
+        load_suite(path)
+    message = str(err.value)
+    assert "\n" not in message
+    assert str(path) in message
+    for part in expected:
+        assert part in message
+
+
+def test_duplicate_names_and_missing_files_are_suite_errors(tmp_path: Path) -> None:
+    block = TINY[TINY.index("[[scenario]]") :]
+    with pytest.raises(SuiteError, match="'stick-slip' is used twice"):
+        load_suite(write(tmp_path, TINY + block))
+    with pytest.raises(SuiteError, match="cannot read"):
+        load_suite(tmp_path / "missing.toml")
+
+
+# --- the runner ----------------------------------------------------------------------------
+
+
+def test_engine_selection_rejects_unknown_names() -> None:
+    with pytest.raises(InputError, match="unknown engine 'bullet'"):
+        select_engines(["bullet"])
+    assert set(select_engines(None)) == {n for n, e in REGISTRY.items() if e.available()}
+
+
+def test_plan_applies_the_scenario_filters(tmp_path: Path) -> None:
+    sc = load_suite(write(tmp_path, TINY)).scenarios[0]
+    jobs = plan(sc, list(REGISTRY))
+    assert {(j.variant, j.mode, j.profile) for j in jobs} == {
+        ("pymunk", "switch", "tuned"),
+        ("pymunk", "kinetic", "tuned"),
+    }
+    assert sorted(j.dt for j in jobs) == [5e-5, 5e-5, 1e-4, 1e-4]
+
+
+def test_run_suite_writes_every_row_and_reads_back(tmp_path: Path) -> None:
+    suite = load_suite(write(tmp_path, TINY))
+    done = run_suite(suite, tmp_path / "out")
+    rows = pd.read_parquet(done.outputs.results)
+    assert len(rows) == 4  # 2 modes x 2 dt
+    assert set(rows["status"]) == {"ok"}
+    for column in ("scenario", "region", "alpha", "Omega", "eta", "engine", "variant", "mode",
+                   "profile", "dt", "version", "wall_time", "message", ERROR_METRIC,
+                   "missed_events", "regime_run"):  # fmt: skip
+        assert column in rows.columns
+    assert (rows["region"] == 3).all()
+    assert (rows["version"] == REGISTRY["pymunk"].version).all()
+    assert (rows[ERROR_METRIC] > 0).all() and rows[ERROR_METRIC].notna().all()
+    assert done.outputs.recordings["stick-slip"].stat().st_size > 0
+    assert done.outputs.report.stat().st_size > 0
+    assert not list(done.outputs.directory.glob(".*.tmp"))  # no temporary file left over
+
+
+def test_interrupt_keeps_the_finished_rows(tmp_path: Path) -> None:
+    suite = load_suite(write(tmp_path, TINY))
+    out = tmp_path / "out"
+    stop = Interrupt(after=2)
+    with pytest.raises(KeyboardInterrupt):
+        run_suite(suite, out, progress=stop)
+    rows = pd.read_parquet(out / "results.parquet")
+    assert stop.total == 4
+    assert len(rows) == 2
+    assert rows["dt"].tolist() == [row["dt"] for row in stop.rows]
+    assert not (out / "report.html").exists()  # the report is written only at the end
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_outputs_are_never_overwritten(tmp_path: Path) -> None:
+    suite = load_suite(write(tmp_path, TINY))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "stick-slip.rrd").write_bytes(b"keep me")
+    with pytest.raises(OutputError, match=r"stick-slip\.rrd already exists"):
+        run_suite(suite, out)
+    assert (out / "stick-slip.rrd").read_bytes() == b"keep me"
+    assert not (out / "results.parquet").exists()
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(OutputError, match="not writable"):
+        run_suite(suite, blocker / "out")
+
+
+# --- thresholds ----------------------------------------------------------------------------
+
+
+def results_frame() -> pd.DataFrame:
+    """Two rows as the runner writes them: one ok run, one failed run."""
+    base = {"scenario": "s", "variant": "pymunk", "profile": "tuned", "dt": 1e-4}
+    return pd.DataFrame([
+        {**base, "mode": "switch", "status": "ok", "message": "", ERROR_METRIC: 0.02},
+        {**base, "mode": "kinetic", "status": "failed", "message": "diverged",
+         ERROR_METRIC: math.nan},
+    ])  # fmt: skip
+
+
+def test_thresholds_flag_exceeded_bounds_and_failed_runs(tmp_path: Path) -> None:
+    path = write(tmp_path, f'[[check]]\nmetric = "{ERROR_METRIC}"\nmax = 0.01\n', "t.toml")
+    found = violations(load_thresholds(path), results_frame())
+    assert len(found) == 2
+    assert "switch" in found[0] and "0.02" in found[0]
+    assert "failed (diverged)" in found[1]
+    lenient = write(
+        tmp_path,
+        f'[[check]]\nmetric = "{ERROR_METRIC}"\nmax = 0.05\nmodes = ["switch"]\n',
+        "l.toml",
+    )
+    assert violations(load_thresholds(lenient), results_frame()) == []
+
+
+def test_bad_threshold_files(tmp_path: Path) -> None:
+    with pytest.raises(ThresholdError, match="give a bound"):
+        load_thresholds(write(tmp_path, '[[check]]\nmetric = "x"\n', "t.toml"))
+    with pytest.raises(ThresholdError, match="unknown field 'maximum'"):
+        load_thresholds(write(tmp_path, '[[check]]\nmetric = "x"\nmaximum = 1\n', "t.toml"))
+    checks = load_thresholds(write(tmp_path, '[[check]]\nmetric = "nope"\nmax = 1\n', "t.toml"))
+    with pytest.raises(ThresholdError, match="'nope' is not a results column"):
+        violations(checks, results_frame())
