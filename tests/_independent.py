@@ -2,7 +2,7 @@
 
 This module shares no closed form with ``reference.solver``. Every slide is integrated as
 the ODE m x'' + k x = -F_k sign(x' - x_b') (paper, eqs. 2 and 13) with scipy's DOP853 at
-rtol 1e-13, and ends at a directional terminal event on the relative velocity. Every
+rtol 3e-14, and ends at a directional terminal event on the relative velocity. Every
 stick follows the plate, x = x_b + C (eq. 5), and ends where the friction needed to stick,
 m x_b'' + k x (eq. 6), leaves [-F_s, F_s]; that crossing is found by scanning the force on a
 fine grid and refining with Brent's method, not by the paper's eq. (12). At the end of a
@@ -33,9 +33,10 @@ from reference.scenario import Scenario
 __all__ = ["IndependentEvent", "IndependentSolution", "Margins", "integrate"]
 
 #: DOP853 tolerances: rtol near the smallest scipy accepts (100 eps), so that the
-#: integration error (~1e-13 relative) stays far below the 1e-9 bars of the tests.
-RTOL = 1e-13
-ATOL = 1e-15
+#: integration error (~1e-13 relative over a case) stays far below the 1e-9 bars. Measured
+#: against the solver: 6.6e-11 x_s at worst (2.6e-10 at rtol 1e-13, so this side dominates).
+RTOL = 3e-14
+ATOL = 1e-16
 #: Grid points per period of the fastest frequency in a phase (1 and Omega in a slide,
 #: Omega in a stick). A level crossing between two grid points is always bracketed;
 #: a double crossing inside one cell is caught through the extremum between them.

@@ -6,7 +6,7 @@ eta in (0, 1] and four kinds of initial state; for each, ``reference.solve`` and
 must give the same event sequence, kind for kind, and the same motion.
 
 Tolerances (issue 2, "Correctness bars"):
-- event times to 1e-9 natural periods; the independent integration runs at rtol 1e-13 and
+- event times to 1e-9 natural periods; the independent integration runs at rtol 3e-14 and
   locates roots to a few ulps, so its own error is ~1e-12 of a period over a case;
 - positions to 1e-9 x_s and velocities to 1e-9 x_s omega, at the events and at random
   sample times, for the same reason (states of order alpha <= 200, relative error 1e-13).
