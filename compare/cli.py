@@ -17,6 +17,7 @@ import pandas as pd
 import typer
 from rich import box
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -101,7 +102,7 @@ class _Bars:
         if row["status"] != "ok":
             self.bar.console.print(
                 f"[yellow]failed[/] {row['scenario']} {row['variant']} {row['mode']}/"
-                f"{row['profile']} dt={row['dt']:g}: {row['message']}"
+                f"{row['profile']} dt={row['dt']:g}: {escape(str(row['message']))}"
             )
 
     def stop(self) -> None:
@@ -287,7 +288,7 @@ def _print_events(spec: SuiteScenario, events: Any, limit: int) -> None:
     kinds = [e.kind for e in events]
     counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("slip", "stick", "reversal"))
     table = Table(title=f"events of the exact solution ({counts})")
-    for col in ("#", "t [s]", "t / T_n", "kind", "x [x_s]", "v [x_s omega]"):
+    for col in ("#", "t (s)", "t / T_n", "kind", "x (x_s)", "v (x_s omega)"):
         table.add_column(col, justify="left" if col == "kind" else "right")
     for i, e in enumerate(events[:limit]):
         table.add_row(
