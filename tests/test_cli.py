@@ -172,6 +172,23 @@ def test_bad_threshold_file(suite_file: Path, tmp_path: Path) -> None:
     assert not (tmp_path / "o").exists()
 
 
+def test_compare_rejects_out_of_range_parameters(tmp_path: Path) -> None:
+    code, _, stderr = invoke(
+        "compare", "--alpha", "3", "--omega", "0.4", "--eta", "1.5", "--out", str(tmp_path / "o")
+    )
+    assert_bad_input(code, stderr, "eta", "1.5")
+    assert not (tmp_path / "o").exists()
+
+
+def test_solve_does_not_overwrite(tmp_path: Path) -> None:
+    (tmp_path / "reference.png").write_bytes(b"mine")
+    code, _, stderr = invoke(
+        "solve", "--alpha", "3", "--omega", "0.4", "--eta", "0.5", "--out", str(tmp_path)
+    )
+    assert_bad_input(code, stderr, "reference.png already exists")
+    assert (tmp_path / "reference.png").read_bytes() == b"mine"
+
+
 def test_view_missing_recording(tmp_path: Path) -> None:
     code, _, stderr = invoke("view", str(tmp_path / "none.rrd"))
     assert_bad_input(code, stderr, "does not exist")
