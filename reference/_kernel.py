@@ -145,14 +145,19 @@ def _slide_end(alpha, Om, eta, sf, tau_s, xi_s, v_s, from_rest, tau_limit):
         s = math.sin(th)
         ob = Om * tau
         su = sigma * (-c1 * s + c2 * c - alpha * Om * math.cos(ob))
-        if su <= tol:
-            return tau, 0
         du = sigma * (-(c1 * c + c2 * s) + alpha * Om * Om * math.sin(ob))
-        disc = math.sqrt(du * du + 2.0 * m2 * su)
-        step = (du + disc) / m2 if du >= 0.0 else 2.0 * su / (disc - du)
-        if tau + step == tau:  # the zero is within one ulp of tau
+        # a zero is reached only while u is heading to it (du <= 0): right after a start
+        # at relative rest u is tiny but leaving zero, and that zero is the start itself
+        if su <= tol and du <= 0.0:
             return tau, 0
-        tau += step
+        disc = math.sqrt(du * du + 2.0 * m2 * max(su, 0.0))
+        step = (du + disc) / m2 if du >= 0.0 else 2.0 * su / (disc - du)
+        if tau + step == tau:  # the next certified step is below one ulp of tau
+            if du <= 0.0:
+                return tau, 0
+            tau = np.nextafter(tau, math.inf)
+        else:
+            tau += step
     return tau, ROOT_FAILED
 
 
