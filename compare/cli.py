@@ -319,3 +319,19 @@ def view_command(
     args = ["--web-viewer", "--bind", "127.0.0.1"] if web else []
     code = subprocess.call([sys.executable, "-m", "rerun", *args, str(recording)])
     raise typer.Exit(code)
+
+
+@bench_app.command("reference")
+def bench_reference_cmd() -> None:
+    """Time the exact solver against an event-located solve_ivp peer (per event)."""
+    from . import bench_reference
+
+    bench_reference.main()
+
+
+@bench_app.command("engines")
+def bench_engines_cmd() -> None:
+    """Steps per second of each adapter next to the bare engine on the same model."""
+    from . import bench_engines
+
+    bench_engines.main()

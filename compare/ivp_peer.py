@@ -1,4 +1,7 @@
-"""An independent reference for the tests: the friction law integrated numerically.
+"""An independent peer of the exact solver: the friction law integrated numerically.
+
+The tests use it as their independent reference; `compare.bench_reference` times the
+solver against it.
 
 This module shares no closed form with ``reference.solver``. Every slide is integrated as
 the ODE m x'' + k x = -F_k sign(x' - x_b') (paper, eqs. 2 and 13) with scipy's DOP853 at
@@ -187,8 +190,9 @@ def _first_up_crossing(
 class _Integrator:
     """Runs the phases of one scenario in dimensionless variables."""
 
-    def __init__(self, s: Scenario, tau_end: float, max_events: int | None):
+    def __init__(self, s: Scenario, tau_end: float, max_events: int | None, rtol: float):
         self.s = s
+        self.rtol = rtol
         self.plate = _Plate(s.alpha, s.Omega)
         self.eta = s.eta
         self.tau_end = tau_end
@@ -257,7 +261,7 @@ class _Integrator:
             (tau_a, self.tau_end),
             [xi, u],
             method="DOP853",
-            rtol=RTOL,
+            rtol=self.rtol,
             atol=ATOL,
             max_step=max_step,
             dense_output=True,
@@ -356,6 +360,7 @@ def integrate(
     v0: float | None = None,
     t0: float = 0.0,
     max_events: int | None = None,
+    rtol: float = RTOL,
 ) -> IndependentSolution:
     """Integrate the stick-slip motion numerically from t0 to t_end.
 
@@ -373,6 +378,8 @@ def integrate(
     max_events : int, optional
         Stop after this many events; the horizon then ends halfway between the last two,
         and the last is dropped, so the returned events are exactly those before t_end.
+    rtol : float
+        DOP853 relative tolerance (the default is what the tests' 1e-9 bars need).
 
     Returns
     -------
@@ -381,7 +388,7 @@ def integrate(
     s = scenario
     w = s.omega_n
     x, v = s.initial_state(x0, v0, t0)
-    it = _Integrator(s, t_end * w, max_events)
+    it = _Integrator(s, t_end * w, max_events, rtol)
     it.run(t0 * w, x / s.x_s, v / (s.x_s * w), rest=v0 is None)
     tau_end = t_end * w
     events = it.events
