@@ -1,7 +1,7 @@
 """The exact reference: the stick-slip oscillator on a harmonically moving plate.
 
-Everything here follows Barsotti, Bennati et al., "A Simple Mechanical Model for a Wiper
-Blade Sliding and Sticking Over a Windscreen" (equation numbers cited in docstrings).
+Everything here follows the paper "A Simple Mechanical Model for a Wiper Blade Sliding
+and Sticking Over a Windscreen" (equation numbers cited in docstrings).
 """
 
 from .scenario import Scenario

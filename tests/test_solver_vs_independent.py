@@ -25,8 +25,8 @@ from functools import cache
 
 import numpy as np
 import pytest
-from compare.ivp_peer import IndependentSolution, integrate
 
+from compare.ivp_peer import IndependentSolution, integrate
 from reference import Scenario, solve
 
 SEED = 20240611
