@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -39,6 +38,8 @@ from engines import FRICTION_MODES, PROFILES, REGISTRY
 from engines.base import MIN_STEPS_PER_NATURAL_PERIOD
 from reference import Scenario
 from reference.scenario import WIPER
+
+from ._io import read_toml
 
 __all__ = ["Suite", "SuiteError", "SuiteScenario", "default_suite_path", "load_suite"]
 
@@ -172,14 +173,7 @@ def load_suite(path: str | Path) -> Suite:
     'wiper'
     """
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise SuiteError(f"{path}: cannot read the suite file ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SuiteError(f"{path}: not valid TOML: {exc}") from None
-    return parse_suite(data, source=str(path))
+    return parse_suite(read_toml(path, "suite file", SuiteError), source=str(path))
 
 
 def parse_suite(data: Mapping[str, Any], *, source: str) -> Suite:

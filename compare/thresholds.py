@@ -20,12 +20,13 @@ is not compared.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
+from ._io import read_toml
 
 __all__ = ["Check", "ThresholdError", "load_thresholds", "violations"]
 
@@ -65,13 +66,7 @@ def load_thresholds(path: str | Path) -> tuple[Check, ...]:
         no bound, or a bound that is not a finite number (the check is named by number).
     """
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise ThresholdError(f"{path}: cannot read the threshold file ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ThresholdError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "threshold file", ThresholdError)
     extra = sorted(set(data) - {"check"})
     tables = data.get("check")
     if extra or not isinstance(tables, list) or not tables:
