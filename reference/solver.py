@@ -148,10 +148,8 @@ class Solution:
         """
         s = self.scenario
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        if t.size and (
-            t.min() < self.t0 - 1e-12 * max(1.0, abs(self.t0))
-            or t.max() > self.t_end * (1 + 1e-12) + 1e-300
-        ):
+        slack = 1e-12 * max(1.0, abs(self.t0), abs(self.t_end))  # rounding of t grids
+        if t.size and (t.min() < self.t0 - slack or t.max() > self.t_end + slack):
             raise ValueError(
                 f"t must lie in the solved interval [{self.t0!r}, {self.t_end!r}] s, "
                 f"got [{t.min()!r}, {t.max()!r}]"
