@@ -17,10 +17,14 @@ from . import _kernel
 from .scenario import Scenario
 from .solver import initial_phase
 
-__all__ = ["REGIMES", "LongTerm", "long_term"]
+__all__ = ["REGIMES", "SETTLED_BY", "LongTerm", "long_term"]
 
 #: The regimes `long_term` can return.
 REGIMES = ("stick", "slide", "stick-slip", "not settled")
+
+
+#: How the orbit was established: sections repeating, or contracting onto it.
+SETTLED_BY = ("repeat", "contraction", "")
 
 
 @dataclass(frozen=True)
@@ -33,17 +37,22 @@ class LongTerm:
     period_multiple : int
         Period of the orbit in surface periods (0 when not settled).
     settled_after : int
-        Number of surface periods of transient before the orbit (-1 when not settled).
+        Surface periods of transient before the orbit: the first period of the repeating
+        tail, or the period at which contraction was established (-1 when not settled).
     stick_fraction : float
         Fraction of the orbit spent sticking (of the last period when not settled).
+    settled_by : {"repeat", "contraction", ""}
+        How the orbit was established (see `long_term`); empty when not settled.
     sections : ndarray, shape (n + 1, 2)
-        Dimensionless state (x / x_s, x' / (x_s omega)) at t0 + n T_b.
+        Dimensionless state (x / x_s, x' / (x_s omega)) at t0 + n T_b, for the n periods
+        followed.
     """
 
     regime: str
     period_multiple: int
     settled_after: int
     stick_fraction: float
+    settled_by: str
     sections: NDArray[np.float64]
 
 
@@ -56,8 +65,21 @@ def long_term(
     max_periods: int = 50,
     max_multiple: int = 8,
     tol: float = 1e-9,
+    tol_extrap: float = 1e-6,
 ) -> LongTerm:
     """Classify the long-term response from one initial state.
+
+    The motion is followed one surface period at a time (a Poincare section) and stops
+    as soon as it has settled onto a periodic orbit of p surface periods, p <= max_multiple:
+
+    - *repeat*: the last p sections each lie within ``tol`` of the one p periods earlier;
+    - *contraction*: the sections approach the orbit geometrically (three successive
+      distances at the orbit's phase shrink by steady ratios r < 1) and the geometric tail
+      d r / (1 - r) still to go is within ``tol_extrap``. Pure slides settle this way:
+      nothing damps the free oscillation but the friction's work, so they approach
+      their cycle by a few per cent a period.
+
+    The stick time inside the orbit's p periods names the regime (paper, section 4).
 
     Parameters
     ----------
@@ -68,77 +90,64 @@ def long_term(
         Surface periods to follow at most (transient included).
     max_multiple : int
         Largest period multiple p searched.
-    tol : float
-        Two sections are the same state when |dxi| + |dxi'| <= tol (1 + alpha); the
-        orbit must repeat over p consecutive sections.
+    tol, tol_extrap : float
+        Distances |dxi| + |dxi'| in units of (1 + alpha): two sections are the same
+        state within ``tol``; a contraction has settled when its tail is within
+        ``tol_extrap``.
 
     Examples
     --------
     >>> long_term(Scenario.from_dimensionless(1.2, 0.8, 2 / 3)).regime
     'stick'
-    >>> long_term(Scenario.from_dimensionless(3.0, 0.5, 2 / 3)).regime
-    'stick-slip'
+    >>> lt = long_term(Scenario.from_dimensionless(3.0, 0.5, 2 / 3))
+    >>> lt.regime, lt.period_multiple
+    ('stick-slip', 1)
     """
-    if not (isinstance(max_periods, int) and max_periods >= 1):
+    if isinstance(max_periods, bool) or not (isinstance(max_periods, int) and max_periods >= 1):
         raise ValueError(f"max_periods must be an integer >= 1, got {max_periods!r}")
-    if not (isinstance(max_multiple, int) and max_multiple >= 1):
+    if isinstance(max_multiple, bool) or not (
+        isinstance(max_multiple, int) and max_multiple >= 1
+    ):
         raise ValueError(f"max_multiple must be an integer >= 1, got {max_multiple!r}")
+    for label, value in (("tol", tol), ("tol_extrap", tol_extrap)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{label} must be a finite number > 0, got {value!r}")
     x, v = scenario.initial_state(x0, v0, t0)
     kind, xi, vi, lam, from_rest = initial_phase(scenario, x, v, t0, v0 is None)
-    n = min(max_periods, 2 * max_multiple + 2)
-    while True:
-        sections = np.empty((n + 1, 2))
-        stick_time = np.zeros(n)
-        stick_starts = np.zeros(n, dtype=np.int64)
-        status = _kernel.poincare(
-            scenario.alpha,
-            scenario.Omega,
-            scenario.eta,
-            t0 * scenario.omega_n,
-            kind,
-            xi,
-            vi,
-            lam,
-            from_rest,
-            sections,
-            stick_time,
-            stick_starts,
-        )
-        if status != 0:
-            raise RuntimeError(f"slide end not found while following {scenario!r}")
-        found = _orbit(sections, max_multiple, tol * (1.0 + scenario.alpha))
-        if found or n >= max_periods:
-            break
-        n = min(2 * n, max_periods)
+    sections = np.empty((max_periods + 1, 2))
+    stick_time = np.zeros(max_periods)
+    stick_starts = np.zeros(max_periods, dtype=np.int64)
+    scale = 1.0 + scenario.alpha
+    status, n, p, start, how = _kernel.settle(
+        scenario.alpha,
+        scenario.Omega,
+        scenario.eta,
+        t0 * scenario.omega_n,
+        kind,
+        xi,
+        vi,
+        lam,
+        from_rest,
+        max_multiple,
+        tol * scale,
+        tol_extrap * scale,
+        sections,
+        stick_time,
+        stick_starts,
+    )
+    if status != 0:
+        raise RuntimeError(f"slide end not found while following {scenario!r}")
+    sections = sections[: n + 1]
     period_time = 2.0 * np.pi / scenario.Omega
-    if not found:
-        frac = float(stick_time[-1] / period_time)
-        return LongTerm("not settled", 0, -1, frac, sections)
-    p, start = found
-    frac = float(stick_time[n - p :].sum() / (p * period_time))
-    if frac >= 1.0 - 1e-12 and not stick_starts[n - p :].any():
+    if how == _kernel.NOT_SETTLED:
+        frac = float(stick_time[n - 1] / period_time)
+        return LongTerm("not settled", 0, -1, frac, "", sections)
+    tail = slice(n - p, n)
+    frac = float(stick_time[tail].sum() / (p * period_time))
+    if frac >= 1.0 - 1e-12 and not stick_starts[tail].any():
         regime = "stick"
     elif frac == 0.0:
         regime = "slide"
     else:
         regime = "stick-slip"
-    return LongTerm(regime, p, start, frac, sections)
-
-
-def _orbit(sections: NDArray[np.float64], max_multiple: int, tol: float) -> tuple[int, int] | None:
-    """Smallest p such that the last p sections each repeat p periods earlier, and the
-    first section index of that periodic tail; None when no p <= max_multiple fits."""
-    n = len(sections) - 1
-
-    def dist(i: int, j: int) -> float:
-        return float(np.abs(sections[i] - sections[j]).sum())
-
-    for p in range(1, max_multiple + 1):
-        if n - 2 * p + 1 < 0:
-            break
-        if all(dist(n - j, n - j - p) <= tol for j in range(p)):
-            start = n - p
-            while start - p >= 0 and dist(start, start - p) <= tol:
-                start -= 1
-            return p, max(start - p + 1, 0)
-    return None
+    return LongTerm(regime, p, start, frac, SETTLED_BY[how - 1], sections)

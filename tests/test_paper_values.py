@@ -90,15 +90,36 @@ def test_long_term_regimes(alpha, Omega, eta, regime):
     assert lt.period_multiple >= 1
 
 
-def test_long_term_slide_converges_onto_the_closed_form_cycle():
-    s = Scenario.from_dimensionless(8.0, 0.6, 0.5)
-    lt = long_term(s, max_periods=400)
+def _cycle_section(s: Scenario) -> tuple[float, float]:
+    """The closed-form sliding cycle's state at the sections t = n T_b (eq. 19)."""
     cycle = SlidingCycle.of(s)
     xi, v = cycle.state(-cycle.start(s) * s.omega_n % (2 * np.pi / s.Omega))
+    return float(xi), float(v)
+
+
+def test_long_term_slide_repeats_on_the_closed_form_cycle():
+    s = Scenario.from_dimensionless(8.0, 0.6, 0.5)
+    lt = long_term(s, max_periods=400, tol_extrap=1e-300)  # repeats only
+    assert (lt.regime, lt.settled_by) == ("slide", "repeat")
+    xi, v = _cycle_section(s)
     # 1e-7: sections are declared equal at tol 1e-9 (1 + alpha) per period of a geometric
     # approach; the distance left to the cycle is a small multiple of that
     assert abs(lt.sections[-1, 0] - xi) < 1e-7
     assert abs(lt.sections[-1, 1] - v) < 1e-7
+
+
+def test_long_term_contraction_stops_within_its_tail_bound_of_the_cycle():
+    """The default stops earlier, once the geometric tail is within tol_extrap (1 + alpha):
+    the last section is then that close to the closed-form cycle (a factor 2 for the
+    ratio estimated from three distances)."""
+    s = Scenario.from_dimensionless(8.0, 0.6, 0.5)
+    lt = long_term(s, max_periods=400)
+    repeat = long_term(s, max_periods=400, tol_extrap=1e-300)
+    assert (lt.regime, lt.settled_by, lt.period_multiple) == ("slide", "contraction", 1)
+    assert lt.settled_after < repeat.settled_after
+    xi, v = _cycle_section(s)
+    gap = abs(lt.sections[-1, 0] - xi) + abs(lt.sections[-1, 1] - v)
+    assert gap <= 2 * 1e-6 * (1 + s.alpha)
 
 
 def test_long_term_region_4_is_bistable():
