@@ -28,10 +28,12 @@ from rich.progress import (
 from rich.progress import Progress as RichBar
 from rich.table import Table
 
+from engines import REGISTRY
 from reference import solve
 from reference.maps import REGION_NAMES, region
 
 from . import report
+from .atlas import INITIAL_STATES, Axis, EngineConfig
 from .recording import write_recording
 from .runner import (
     InputError,
@@ -43,6 +45,8 @@ from .runner import (
     time_grid,
 )
 from .suite import Suite, SuiteError, SuiteScenario, default_suite_path, load_suite, parse_suite
+from .sweep import CELLS_DIR, Sweep, Task, run_sweep
+from .sweep_outputs import write_outputs
 from .thresholds import Check, ThresholdError, load_thresholds, violations
 
 __all__ = ["app", "bench_app"]
@@ -306,6 +310,150 @@ def _print_events(spec: SuiteScenario, events: Any, limit: int) -> None:
     out_console.print(table)
     if len(events) > limit:
         out_console.print(f"... {len(events) - limit} more events (--max-events)")
+
+
+def _sweep_engines(
+    engines: str | None, friction: list[str], profile: list[str], dt: list[float]
+) -> tuple[EngineConfig, ...]:
+    """Every (variant, mode, profile, dt) combination the engine supports; a mode a
+    variant lacks is skipped with a note."""
+    names = _engines(engines) or []
+    configs = []
+    for name in names:
+        if name not in REGISTRY:
+            _fail(f"--engines: engine must be one of {sorted(REGISTRY)}, got {name!r}")
+        if not REGISTRY[name].available():
+            _fail(f"--engines: {name} is not installed ({REGISTRY[name].distribution})")
+        modes = REGISTRY[name].capabilities.friction_modes
+        for mode in friction:
+            if mode not in modes:
+                err_console.print(f"note: {name} has no friction mode {mode!r}; skipped")
+                continue
+            configs += [EngineConfig(name, mode, p, step) for p in profile for step in dt]
+    if names and not configs:
+        _fail(f"--friction: none of {friction} is a mode of {names}")
+    return tuple(configs)
+
+
+class _SweepBar:
+    """`SweepProgress` as a rich progress bar on stderr."""
+
+    def __init__(self) -> None:
+        self.bar = RichBar(
+            TextColumn("atlas tasks"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=err_console,
+        )
+        self.task = self.bar.add_task("atlas", total=None)
+        self.failed = 0
+
+    def start(self, total: int, done: int) -> None:
+        self.bar.update(self.task, total=total, completed=done)
+        self.bar.start()
+
+    def finished(self, task: Task, rows: list[dict[str, Any]]) -> None:
+        self.bar.advance(self.task)
+        errors = [r["error"] for r in rows if r["regime"] == "failed"]
+        if errors:
+            self.failed += len(errors)
+            self.bar.console.print(
+                f"[yellow]failed[/] {task.source} {task.name}: {escape(str(errors[0]))}"
+            )
+
+
+def _print_atlas(summary: dict[str, Any]) -> None:
+    table = Table(
+        title="regime atlas: cells that agree with, contradict or leave undecided the "
+        "analytic regions of Fig. 4; states in the reference's regime (vs ref)",
+        box=box.SIMPLE_HEAD,
+    )
+    for name in ("source", "cells", "states", "settled", "agree", "contra", "undec",
+                 "bistable", "vs ref", "s/cell"):  # fmt: skip
+        table.add_column(name, justify="left" if name == "source" else "right", no_wrap=True)
+    for source, e in summary["sources"].items():
+        v = e["verdicts"]
+        agreement = e.get("agreement")
+        table.add_row(
+            source, str(e["cells"]), str(e["states"]), f"{100 * e['settled_share']:.1f} %",
+            str(v.get("agrees", 0)), str(v.get("contradicts", 0)), str(v.get("undecided", 0)),
+            str(sum(e["bistable_cells_by_region"].values())),
+            "" if agreement is None else f"{100 * agreement:.1f} %",
+            f"{e['median_seconds_per_cell']:.3g}",
+        )  # fmt: skip
+    out_console.print(table)
+
+
+@app.command("sweep")
+def sweep_command(
+    eta: EtaOpt,
+    omega: Annotated[str, typer.Option("--omega", help="Omega grid START:STOP:COUNT.")],
+    alpha: Annotated[str, typer.Option("--alpha", help="alpha grid START:STOP:COUNT.")],
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")],
+    log_omega: Annotated[bool, typer.Option("--log-omega", help="Log-spaced Omega.")] = False,
+    log_alpha: Annotated[bool, typer.Option("--log-alpha", help="Log-spaced alpha.")] = False,
+    engines: Annotated[
+        str | None,
+        typer.Option(
+            "--engines", help="Comma-separated engine variants (default: reference only)."
+        ),
+    ] = None,
+    friction: Annotated[
+        list[str] | None, typer.Option("--friction", help="Engine friction mode; repeatable.")
+    ] = None,
+    profile: Annotated[
+        list[str] | None, typer.Option("--profile", help="Engine profile; repeatable.")
+    ] = None,
+    dt: Annotated[
+        list[float] | None, typer.Option("--dt", help="Engine step [s]; repeatable.")
+    ] = None,
+    periods: Annotated[int, typer.Option("--periods", help="Surface periods at most.")] = 50,
+    states: Annotated[
+        str | None,
+        typer.Option("--states", help=f"Initial states (default all: {','.join(INITIAL_STATES)})."),
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option("--scheduler", help="Dask scheduler address tcp://host:port.")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="LocalCluster processes (default: cores).")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue the sweep in --out; skip finished cells.")
+    ] = False,
+) -> None:
+    """Regime atlas over (Omega, alpha) at one eta, on Dask: the exact reference, and the
+    named engines against it; rows, summary.json and figures in --out."""
+    try:
+        sweep = Sweep(
+            eta=eta,
+            omega=Axis.parse("Omega", omega, log=log_omega),
+            alpha=Axis.parse("alpha", alpha, log=log_alpha),
+            engines=_sweep_engines(
+                engines, friction or ["switch"], profile or ["tuned"], dt or [1e-5]
+            ),
+            periods=periods,
+            states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
+        )
+        bar = _SweepBar()
+        try:
+            rows = run_sweep(sweep, out, scheduler=scheduler, resume=resume, workers=workers,
+                             progress=bar)  # fmt: skip
+        finally:
+            bar.bar.stop()
+    except (ValueError, InputError) as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        kept = len(list((out / CELLS_DIR).glob("*/*.parquet")))
+        typer.echo(f"stickslip: interrupted; {kept} finished tasks kept in {out / CELLS_DIR}; "
+                   "rerun with --resume to continue", err=True)  # fmt: skip
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    written = write_outputs(sweep, rows, out)
+    _print_atlas(written.summary)
+    figures = "\n".join(f"figure: {f}" for f in written.figures)
+    out_console.print(f"rows: {out / CELLS_DIR}/\nsummary: {written.summary_path}\n{figures}")
 
 
 @app.command("view")

@@ -11,13 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from . import _kernel
 from .scenario import Scenario
 from .solver import initial_phase
 
-__all__ = ["REGIMES", "SETTLED_BY", "LongTerm", "long_term"]
+__all__ = ["REGIMES", "SETTLED_BY", "LongTerm", "classify_sections", "long_term"]
 
 #: The regimes `long_term` can return.
 REGIMES = ("stick", "slide", "stick-slip", "not settled")
@@ -105,9 +105,7 @@ def long_term(
     """
     if isinstance(max_periods, bool) or not (isinstance(max_periods, int) and max_periods >= 1):
         raise ValueError(f"max_periods must be an integer >= 1, got {max_periods!r}")
-    if isinstance(max_multiple, bool) or not (
-        isinstance(max_multiple, int) and max_multiple >= 1
-    ):
+    if isinstance(max_multiple, bool) or not (isinstance(max_multiple, int) and max_multiple >= 1):
         raise ValueError(f"max_multiple must be an integer >= 1, got {max_multiple!r}")
     for label, value in (("tol", tol), ("tol_extrap", tol_extrap)):
         if not (np.isfinite(value) and value > 0):
@@ -137,7 +135,69 @@ def long_term(
     )
     if status != 0:
         raise RuntimeError(f"slide end not found while following {scenario!r}")
-    sections = sections[: n + 1]
+    return _long_term(scenario, sections[: n + 1], stick_time, stick_starts, p, start, how)
+
+
+def classify_sections(
+    scenario: Scenario,
+    sections: ArrayLike,
+    stick_time: ArrayLike,
+    stick_starts: ArrayLike,
+    *,
+    max_multiple: int = 8,
+    tol: float = 1e-9,
+    tol_extrap: float = 1e-6,
+) -> LongTerm:
+    """Classify a Poincare section recorded elsewhere (an engine's run) as `long_term` does.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    sections : array_like, shape (n + 1, 2)
+        Dimensionless states (x / x_s, x' / (x_s omega)) at t0 + k T_b, k = 0..n.
+    stick_time : array_like, shape (n,)
+        Time spent sticking during each period [tau units, omega t].
+    stick_starts : array_like, shape (n,)
+        Sticks begun during each period.
+    max_multiple, tol, tol_extrap
+        As for `long_term`; a sampled run needs tolerances above its own error.
+
+    Examples
+    --------
+    >>> s = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
+    >>> period = 2 * np.pi / s.Omega
+    >>> lt = classify_sections(s, [[0.0, 0.96]] * 4, [period] * 3, [0, 0, 0])
+    >>> lt.regime, lt.period_multiple
+    ('stick', 1)
+    """
+    sec = np.ascontiguousarray(sections, dtype=float)
+    stuck = np.asarray(stick_time, dtype=float)
+    starts = np.ascontiguousarray(stick_starts, dtype=np.int64)
+    n = len(stuck)
+    if sec.shape != (n + 1, 2) or starts.shape != (n,) or n < 1:
+        raise ValueError(
+            "sections must have shape (n + 1, 2) and stick_time, stick_starts shape (n,), "
+            f"n >= 1; got {sec.shape}, {stuck.shape}, {starts.shape}"
+        )
+    scale = 1.0 + scenario.alpha
+    p, start, how = _kernel.find_orbit(
+        sec, starts, n, max_multiple, tol * scale, tol_extrap * scale
+    )
+    return _long_term(scenario, sec, stuck, starts, p, start, how)
+
+
+def _long_term(
+    scenario: Scenario,
+    sections: NDArray[np.float64],
+    stick_time: NDArray[np.float64],
+    stick_starts: NDArray[np.int64],
+    p: int,
+    start: int,
+    how: int,
+) -> LongTerm:
+    """The `LongTerm` of sections 0..n: the stick time inside the orbit's p periods names
+    the regime."""
+    n = len(sections) - 1
     period_time = 2.0 * np.pi / scenario.Omega
     if how == _kernel.NOT_SETTLED:
         frac = float(stick_time[n - 1] / period_time)

@@ -1,0 +1,131 @@
+"""Figures of a regime atlas: the simulated regimes under the paper's Fig. 4 curves.
+
+Drawn with matplotlib's Agg canvas (no display, no pyplot state) and written as PNG files.
+Both figures draw f0 (eq. 9: steady sticking possible below it) and g0 (eq. 22: the
+symmetric sliding cycle possible above it) over the grid's cells.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+from numpy.typing import NDArray
+
+from reference.maps import f0, g0
+
+from ._io import atomic_write
+from .atlas import Axis
+
+__all__ = ["OUTCOMES", "agreement_figure", "regime_figure"]
+
+#: What a cell's initial states settled into (`cell_verdicts`' ``reached``), and colours.
+OUTCOMES: dict[str, str] = {
+    "stick": "#4c72b0",
+    "slide": "#dd8452",
+    "stick-slip": "#55a868",
+    "stick+slide": "#8172b3",
+    "stick+stick-slip": "#64b5cd",
+    "slide+stick-slip": "#ccb974",
+    "stick+slide+stick-slip": "#da8bc3",
+    "": "#d9d9d9",
+}
+OUTCOME_LABELS = {"": "none settled"}
+
+
+def _edges(axis: Axis) -> NDArray[np.float64]:
+    """Cell edges around the axis values (midpoints; geometric ones on a log axis)."""
+    v = axis.values()
+    if len(v) == 1:
+        return np.array([v[0] * 0.95, v[0] * 1.05])
+    mid = np.sqrt(v[1:] * v[:-1]) if axis.log else 0.5 * (v[1:] + v[:-1])
+    first = v[0] ** 2 / mid[0] if axis.log else 2 * v[0] - mid[0]
+    last = v[-1] ** 2 / mid[-1] if axis.log else 2 * v[-1] - mid[-1]
+    return np.concatenate([[first], mid, [last]])
+
+
+def _grid(cells: pd.DataFrame, column: str, omega: Axis, alpha: Axis) -> NDArray[np.float64]:
+    """``column`` of the cells as an (alpha, Omega) image; NaN where a cell is missing."""
+    image = np.full((alpha.count, omega.count), np.nan)
+    image[cells["i_alpha"].to_numpy(), cells["i_omega"].to_numpy()] = cells[column].to_numpy()
+    return image
+
+
+def _curves(ax: Axes, eta: float, omega: Axis, alpha: Axis) -> None:
+    om = np.linspace(omega.start, omega.stop, 2000)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ax.plot(om, f0(om), "k-", lw=1.4, label="f0 (eq. 9)")
+        ax.plot(om, g0(om, eta), "w--", lw=1.4, label="g0 (eq. 22)")
+        ax.plot(om, g0(om, eta), "k:", lw=1.0)
+    ax.set_xlim(omega.start, omega.stop)
+    ax.set_ylim(alpha.start, alpha.stop)
+    ax.set_xscale("log" if omega.log else "linear")
+    ax.set_yscale("log" if alpha.log else "linear")
+    ax.set_xlabel("Omega = omega_b / omega")
+    ax.set_ylabel("alpha = A / x_s")
+
+
+def regime_figure(
+    cells: pd.DataFrame, eta: float, omega: Axis, alpha: Axis, title: str, path: Path
+) -> Path:
+    """Each cell coloured by the regimes its initial states settled into, contradictions
+    of the analytic region crossed out, f0 and g0 drawn over it; written to ``path``."""
+    names = list(OUTCOMES)
+    codes = cells.assign(_code=cells["reached"].map({n: k for k, n in enumerate(names)}))
+    image = _grid(codes, "_code", omega, alpha)
+    fig = Figure(layout="constrained", figsize=(9.5, 5.6))
+    ax = fig.add_subplot()
+    cmap = ListedColormap(list(OUTCOMES.values()))
+    norm = BoundaryNorm(np.arange(len(names) + 1) - 0.5, len(names))
+    ax.pcolormesh(_edges(omega), _edges(alpha), image, cmap=cmap, norm=norm)
+    bad = cells[cells["verdict"] == "contradicts"]
+    if len(bad):
+        ax.plot(bad["Omega"], bad["alpha"], "kx", ms=4, label="contradicts the region")
+    _curves(ax, eta, omega, alpha)
+    present = [n for n in names if (cells["reached"] == n).any()]
+    handles = [Patch(color=OUTCOMES[n], label=OUTCOME_LABELS.get(n, n)) for n in present]
+    lines, labels = ax.get_legend_handles_labels()
+    ax.legend(handles=handles + lines, labels=[h.get_label() for h in handles] + labels,
+              fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # fmt: skip
+    ax.set_title(title, fontsize=9)
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+
+
+def agreement_figure(
+    agreement: pd.DataFrame, eta: float, omega: Axis, alpha: Axis, path: Path
+) -> Path:
+    """One panel per engine source: each cell coloured by the share of its initial states
+    whose regime is the reference's (grey: a run failed); f0 and g0 drawn over it."""
+    sources = sorted(agreement["source"].unique())
+    per_cell = (
+        agreement.assign(_failed=agreement["regime"] == "failed")
+        .groupby(["source", "i_omega", "i_alpha"], observed=True)
+        .agg(share=("agrees", "mean"), failed=("_failed", "any"))
+        .reset_index()
+    )
+    per_cell.loc[per_cell["failed"], "share"] = np.nan
+    cols = min(len(sources), 3)
+    rows = -(-len(sources) // cols)
+    fig = Figure(layout="constrained", figsize=(4.6 * cols, 3.8 * rows))
+    cmap = ListedColormap(["#c44e52", "#e5ae38", "#f2e35c", "#8fd175", "#2ca02c"])
+    cmap.set_bad("#7f7f7f")
+    mesh = None
+    for k, source in enumerate(sources):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        one = per_cell[per_cell["source"] == source]
+        image = _grid(one, "share", omega, alpha)
+        mesh = ax.pcolormesh(_edges(omega), _edges(alpha), image, cmap=cmap, vmin=0, vmax=1)
+        _curves(ax, eta, omega, alpha)
+        total = agreement[agreement["source"] == source]["agrees"].mean()
+        ax.set_title(f"{source}: {100 * total:.1f} % of states agree", fontsize=8)
+        if k == 0:
+            ax.legend(fontsize=6, loc="upper right")
+    if mesh is not None:
+        fig.colorbar(mesh, ax=fig.axes, label="share of a cell's states in the reference regime")
+    fig.suptitle(f"Engine regimes against the exact reference, eta = {eta:g}", fontsize=10)
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
