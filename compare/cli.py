@@ -348,17 +348,21 @@ class _SweepBar:
             console=err_console,
         )
         self.task = self.bar.add_task("atlas", total=None)
-        self.failed = 0
+        self.started = False
 
     def start(self, total: int, done: int) -> None:
         self.bar.update(self.task, total=total, completed=done)
         self.bar.start()
+        self.started = True
+
+    def stop(self) -> None:
+        if self.started:  # a bar never started would still print an empty line
+            self.bar.stop()
 
     def finished(self, task: Task, rows: list[dict[str, Any]]) -> None:
         self.bar.advance(self.task)
         errors = [r["error"] for r in rows if r["regime"] == "failed"]
         if errors:
-            self.failed += len(errors)
             self.bar.console.print(
                 f"[yellow]failed[/] {task.source} {task.name}: {escape(str(errors[0]))}"
             )
@@ -442,7 +446,7 @@ def sweep_command(
             rows = run_sweep(sweep, out, scheduler=scheduler, resume=resume, workers=workers,
                              progress=bar)  # fmt: skip
         finally:
-            bar.bar.stop()
+            bar.stop()
     except (ValueError, InputError) as exc:
         _fail(str(exc))
     except KeyboardInterrupt:

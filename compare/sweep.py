@@ -31,6 +31,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from engines.base import MIN_STEPS_PER_NATURAL_PERIOD
+from reference import Scenario
 from reference.maps import region
 
 from ._io import atomic_write
@@ -44,7 +46,16 @@ from .atlas import (
 )
 from .runner import InputError, OutputError, prepare_outputs
 
-__all__ = ["SPEC_NAME", "Sweep", "SweepProgress", "Task", "load_rows", "run_sweep"]
+__all__ = [
+    "SPEC_NAME",
+    "Sweep",
+    "SweepProgress",
+    "Task",
+    "dask_client",
+    "load_rows",
+    "run_sweep",
+    "submit_tasks",
+]
 
 SPEC_NAME = "sweep.json"
 CELLS_DIR = "cells"
@@ -69,8 +80,17 @@ class Sweep:
                 raise ValueError(f"--eta must be in [0, 1], got {self.eta!r}")
             self.omega.validate()
             self.alpha.validate()
+            # every cell has the wiper's block and spring, so one natural period
+            period_n = Scenario.from_dimensionless(1.0, 1.0, self.eta).period_n
+            dt_max = period_n / MIN_STEPS_PER_NATURAL_PERIOD
             for config in self.engines:
                 config.validate()
+                if config.dt > dt_max:
+                    raise ValueError(
+                        f"--dt must be at most {dt_max:.3g} s (natural period / "
+                        f"{MIN_STEPS_PER_NATURAL_PERIOD}), "
+                        f"got {config.dt!r}"
+                    )
             if not 1 <= self.periods <= 100_000:
                 raise ValueError(f"--periods must be in [1, 100000], got {self.periods!r}")
             unknown = [s for s in self.states if s not in INITIAL_STATES]
@@ -318,14 +338,14 @@ def run_sweep(
     bar = progress if progress is not None else _Silent()
     bar.start(len(tasks), len(tasks) - len(pending))
     if pending:
-        with _client(scheduler, workers) as client:
-            for task, rows in _results(client, pending, sweep):
+        with dask_client(scheduler, workers) as client:
+            for task, rows in submit_tasks(client, pending, sweep):
                 write_rows(task.path(out), rows)
                 bar.finished(task, rows)
     return load_rows(out)
 
 
-def _results(
+def submit_tasks(
     client: Any, tasks: list[Task], sweep: Sweep
 ) -> Iterator[tuple[Task, list[dict[str, Any]]]]:
     """Submit ``tasks`` and yield (task, rows) as each finishes, failed ones included."""
@@ -348,7 +368,7 @@ def _results(
         client.cancel(list(futures))
 
 
-class _client:
+class dask_client:
     """A Dask client on ``scheduler``, or on an embedded LocalCluster (closed on exit)."""
 
     def __init__(self, scheduler: str | None, workers: int | None) -> None:

@@ -1,0 +1,191 @@
+"""The atlas's rows, engine classification and verdicts (no cluster: see test_sweep.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from compare.atlas import (
+    INITIAL_STATES,
+    Axis,
+    EngineConfig,
+    cell_verdicts,
+    confusion,
+    engine_agreement,
+    engine_long_term,
+    engine_rows,
+    initial_state,
+    reference_rows,
+)
+from reference import Scenario, solve
+from reference.cycles import SlidingCycle
+from reference.longterm import long_term
+from reference.maps import eta_bar, region
+
+
+def test_axis_parses_start_stop_count():
+    axis = Axis.parse("Omega", "0.05:3:4")
+    np.testing.assert_allclose(axis.values(), [0.05, 1.0333333333333334, 2.0166666666666666, 3.0])
+    log = Axis.parse("alpha", "0.1:10:3", log=True)
+    np.testing.assert_allclose(log.values(), [0.1, 1.0, 10.0])
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("0.05:3", "--omega must be START:STOP:COUNT"),
+        ("a:3:4", "--omega must be START:STOP:COUNT"),
+        ("3:0.05:4", "0 < START < STOP, got 3.0:0.05"),
+        ("0:3:4", "0 < START < STOP"),
+        ("0.05:3:0", r"COUNT must be in \[1, 2000\], got 0"),
+        ("0.05:inf:4", "bounds must be finite"),
+    ],
+)
+def test_axis_rejects_bad_text(text, match):
+    with pytest.raises(ValueError, match=match):
+        Axis.parse("Omega", text)
+
+
+def test_initial_states():
+    s = Scenario.from_dimensionless(8.0, 0.6, 0.5)  # region 2: the sliding cycle exists
+    assert initial_state(s, "rest") == (None, None)
+    assert initial_state(s, "still") == (0.0, 0.0)
+    assert initial_state(s, "stretched") == (2 * s.x_s, 0.0)
+    assert initial_state(s, "cycle") == SlidingCycle.of(s).initial_state(s, 0.0)
+    below_g0 = Scenario.from_dimensionless(0.5, 0.6, 0.5)
+    assert initial_state(below_g0, "cycle") is None
+    with pytest.raises(ValueError, match="initial state must be one of"):
+        initial_state(s, "sideways")
+
+
+def test_reference_rows_are_long_term_per_state():
+    """Each row is `long_term` of its initial state; the region is eq. 9 / eq. 22's."""
+    cells = [(0, 0, 0.8, 1.2), (0, 1, 0.6, 8.0), (1, 0, 0.5, 3.0)]
+    rows = reference_rows(2 / 3, cells, periods=50)
+    assert {r["state"] for r in rows} <= set(INITIAL_STATES)
+    for r in rows:
+        s = Scenario.from_dimensionless(r["alpha"], r["Omega"], 2 / 3)
+        x0, v0 = initial_state(s, r["state"])  # type: ignore[misc]
+        lt = long_term(s, x0=x0, v0=v0, max_periods=50)
+        assert (r["regime"], r["period_multiple"]) == (lt.regime, lt.period_multiple)
+        assert r["region"] == region(r["Omega"], r["alpha"], 2 / 3)
+        assert r["error"] == ""
+    # the cycle state runs exactly where the closed-form cycle exists (eqs. 20-21)
+    with_cycle = [
+        (i, j)
+        for i, j, o, a in cells
+        if SlidingCycle.of(Scenario.from_dimensionless(a, o, 2 / 3)).exists
+    ]
+    assert [(r["i_omega"], r["i_alpha"]) for r in rows if r["state"] == "cycle"] == with_cycle
+    assert (0, 0) not in with_cycle and (0, 1) in with_cycle
+
+
+@pytest.mark.parametrize(
+    ("alpha", "Omega", "eta", "state", "regime"),
+    [
+        (1.2, 0.8, 2 / 3, "rest", "stick"),
+        (3.0, 0.5, 2 / 3, "rest", "stick-slip"),
+        (8.0, 0.6, 0.5, "cycle", "slide"),
+    ],
+)
+def test_sampled_classifier_agrees_with_the_exact_one(alpha, Omega, eta, state, regime):
+    """The engine path (sections interpolated from samples, stick time from the
+    segmentation) classifies the exact solution's own samples as `long_term` does."""
+    s = Scenario.from_dimensionless(alpha, Omega, eta)
+    x0, v0 = initial_state(s, state)  # type: ignore[misc]
+    periods = 12
+    t = np.linspace(0.0, periods * s.period_b, periods * 4000 + 1)
+    traj = solve(s, t[-1], x0=x0, v0=v0).sample(t)
+    assert long_term(s, x0=x0, v0=v0).regime == regime
+    lt = engine_long_term(traj)
+    assert (lt.regime, lt.period_multiple) == (regime, 1)
+
+
+def test_engine_rows_run_the_real_engine():
+    """pymunk, tuned switch, on a region-1 cell: it sticks from rest as the reference does."""
+    rows = engine_rows(
+        EngineConfig("pymunk"), 2 / 3, (0, 0, 0.8, 1.2), periods=4, states=("rest", "still")
+    )
+    ref = reference_rows(2 / 3, [(0, 0, 0.8, 1.2)], periods=4, states=("rest", "still"))
+    assert [r["state"] for r in rows] == ["rest", "still"]
+    assert rows[0]["regime"] == ref[0]["regime"] == "stick"
+    assert rows[0]["source"] == "pymunk_switch_tuned_1e-05"
+    assert all(r["wall_time"] > 0 and r["error"] == "" for r in rows)
+
+
+def test_engine_failure_is_a_row_with_the_error():
+    """A run the engine refuses (dt coarser than the natural period / 20) is a failed row
+    with the engine's message, and the other states still run."""
+    rows = engine_rows(
+        EngineConfig("pymunk", dt=1e-3), 2 / 3, (0, 0, 0.8, 1.2), periods=2, states=("rest",)
+    )
+    assert rows[0]["regime"] == "failed"
+    assert "dt must be in" in rows[0]["error"]
+
+
+def _rows(*specs: tuple[int, int, int, str, str]) -> pd.DataFrame:
+    return pd.DataFrame(
+        [
+            {
+                "source": "reference",
+                "i_omega": i,
+                "i_alpha": j,
+                "Omega": 1.0,
+                "alpha": 1.0,
+                "region": reg,
+                "state": state,
+                "regime": regime,
+            }
+            for i, j, reg, state, regime in specs
+        ]
+    )
+
+
+def test_verdicts_follow_the_regions():
+    rows = _rows(
+        (0, 0, 1, "rest", "stick"), (0, 0, 1, "still", "slide"),  # region 1 slides: no
+        (0, 1, 2, "rest", "slide"), (0, 1, 2, "still", "stick-slip"),  # allowed
+        (1, 0, 3, "rest", "not settled"), (1, 0, 3, "still", "failed"),  # nothing settled
+        (1, 1, 4, "rest", "stick"), (1, 1, 4, "cycle", "slide"),  # bistable
+        (2, 0, 3, "rest", "stick"),  # region 3 sticks: no
+    )  # fmt: skip
+    cells = cell_verdicts(rows).set_index(["i_omega", "i_alpha"])
+    assert cells.loc[(0, 0), "verdict"] == "contradicts"
+    assert cells.loc[(0, 1), ["verdict", "reached"]].tolist() == ["agrees", "slide+stick-slip"]
+    assert cells.loc[(1, 0), ["verdict", "settled", "failed"]].tolist() == ["undecided", 0, 1]
+    assert cells.loc[(1, 1), ["verdict", "bistable"]].tolist() == ["agrees", True]
+    assert cells.loc[(2, 0), "verdict"] == "contradicts"
+    assert cells["bistable"].sum() == 2  # (0, 0) reached both too, against its region
+
+
+def test_confusion_counts_states():
+    ref = _rows((0, 0, 1, "rest", "stick"), (0, 0, 1, "still", "stick"), (0, 1, 2, "rest", "slide"))
+    run = ref.assign(source="e", regime=["stick", "stick-slip", "failed"])
+    both = engine_agreement(pd.concat([ref, run]))
+    assert both["agrees"].tolist() == [True, False, False]
+    matrix = confusion(both, "e")
+    assert matrix.loc["stick", "stick"] == 1
+    assert matrix.loc["stick", "stick-slip"] == 1
+    assert matrix.loc["slide", "failed"] == 1
+    assert matrix.to_numpy().sum() == 3
+
+
+@pytest.mark.parametrize("eta", [0.85, 0.2])
+def test_atlas_reproduces_fig_4(eta):
+    """The paper's partition on a 24 x 24 grid: no simulated regime contradicts its region;
+    region 4 is empty above eta_bar and, below it, its cells reach steady sticking *and*
+    steady sliding from different initial states -- which no other region does."""
+    om, al = Axis("Omega", 0.05, 3.0, 24).values(), Axis("alpha", 0.1, 20.0, 24).values()
+    cells = [(i, j, float(o), float(a)) for i, o in enumerate(om) for j, a in enumerate(al)]
+    verdicts = cell_verdicts(pd.DataFrame(reference_rows(eta, cells, periods=50)))
+    assert (verdicts["verdict"] == "contradicts").sum() == 0
+    in_4 = verdicts["region"] == 4
+    if eta > eta_bar():
+        assert not in_4.any() and not verdicts["bistable"].any()
+    else:
+        assert in_4.sum() >= 10
+        assert verdicts.loc[in_4, "bistable"].mean() >= 0.9
+        assert not verdicts.loc[~in_4, "bistable"].any()
+    # every region that exists is mostly decided within 50 periods
+    assert (verdicts["verdict"] == "undecided").mean() < 0.05
