@@ -1,0 +1,405 @@
+"""PyBullet adapter: the wiper block resting on a velocity-driven plate, contact friction.
+
+The model, in SI units (x along the plate, z up, plate top at z = 0), built in a private
+``p.DIRECT`` physics client per run (disconnected at the end, so runs are independent and
+deterministic):
+
+- the plate is a Featherstone multibody: a base fixed to the world and one heavy box link
+  (`PLATE_MASS_RATIO` block masses) on a prismatic x joint. Its velocity motor
+  (``VELOCITY_CONTROL``, a maximum force far above what the plate needs) is given the
+  secant (x_b(t + dt) - x_b(t)) / dt before every step. Bullet solves the motor row for
+  the new joint velocity and then integrates the position with it, so the plate lands on
+  x_b(t + dt): measured tracking error max |x_plate - x_b| = 3e-18 x_s (rounding) on the
+  stick-slip case. It is a real dynamic body, so the contact sees its velocity and it drags
+  the block through friction;
+- the block is a second multibody: a fixed base, a massless link on a prismatic z joint
+  and the block box (mass m) on a prismatic x joint, so it has exactly the paper's degree
+  of freedom plus the normal one, and cannot tip. PyBullet gives every joint of a new
+  multibody a velocity motor with target 0 that holds it (measured: a 1 kN force did not
+  move a 1 kg link at dt = 1e-3), so both block motors are switched off (maximum force 0);
+- gravity acts on the block, and the load P and the spring force -k x are applied as one
+  external force each step (`applyExternalForce`; PyBullet clears it after the step).
+  The explicit spring force is evaluated at the position before the step and Bullet's
+  step is semi-implicit Euler (velocity first, then the position with the new velocity),
+  which is symplectic and stable for omega_n dt < 2 (here 0.0065 at dt = 1e-5). Measured
+  on a frictionless oscillation over 20 natural periods: amplitude kept to 4e-6, the
+  phase error 3.5e-3 x_s is the scheme's first-order offset (omega_n dt / 2);
+- friction is Bullet's contact friction (``lateralFriction``). Bullet multiplies the two
+  bodies' coefficients (measured: 1.0 x 0.4, 0.5 x 0.8 and 2.0 x 0.2 all slide with
+  |f| / N = 0.4 to 1e-12), so the plate's is 1 and the block's is the coefficient in force.
+
+The block starts resting at its contact equilibrium: PyBullet lets a contact sink by the
+contact slop (``m_linearSlop = 1e-5`` m, set by its physics server) before it pushes back,
+so the block's z joint starts at -`CONTACT_SLOP`. Started at z = 0 it falls through the
+slop for 11 steps at dt = 1e-5 with no normal (and no friction) force, then lands with a
+normal force spike of 11 N (16 N); from the slop depth N = m g + P exactly (measured, to
+rounding, in every step of the stick-slip case).
+
+After a step the block's joint position is already the one consistent with its velocity
+(no lag to correct, unlike Chipmunk): in a stick the block sits on the plate to rounding.
+The reported plate state is the engine's own (joint position and velocity), so the
+relative velocity in a stick is exactly 0. The friction force is read from the contact
+points (`getContactPoints`: the two lateral friction forces along their directions, with
+the sign flipped to give the force on the block; Bullet reports the force on the plate),
+the normal force is the sum of the points' normal forces.
+
+Friction modes: ``"kinetic"`` and ``"static"`` keep one coefficient. ``"switch"`` emulates
+the paper's law (eqs. 1, 15) by switching the block's coefficient with
+``changeDynamics(lateralFriction=...)`` before each step, with a predictive check of the
+force needed to stick (see `_switch_rule`). Bullet has no mu_s != mu_k of its own.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from reference import Scenario, Trajectory
+
+from .base import Capabilities, Engine, RunSpec
+
+__all__ = [
+    "CONTACT_SLOP",
+    "TUNED_BODY_SETTINGS",
+    "TUNED_ENGINE_SETTINGS",
+    "BulletEngine",
+    "BulletModel",
+    "build_model",
+]
+
+#: Half size of the block's cube [m]. With no rotation and a flat contact the size does not
+#: enter the dynamics; 1 cm is a wiper lip's scale.
+BLOCK_HALF = 1e-2
+#: Half thickness and half width of the plate [m].
+PLATE_HALF_Y_Z = (0.05, 0.01)
+#: Plate mass over block mass. Measured: 1e2, 1e4 and 1e6 give the same trajectories (the
+#: motor row and the contact rows converge together); 1e4 keeps the plate heavy.
+PLATE_MASS_RATIO = 1e4
+#: The plate motor's maximum force over the largest force the plate needs (its inertia at
+#: peak acceleration plus the static friction bound): the motor never saturates.
+PLATE_FORCE_MARGIN = 1e3
+#: PyBullet's contact slop [m] (`PhysicsServerCommandProcessor` sets ``m_linearSlop``; the
+#: getter does not report it): the rest penetration of a resting contact, measured 1.0e-5.
+CONTACT_SLOP = 1e-5
+
+#: Body settings of the ``"tuned"`` profile, given to `changeDynamics` for the block and
+#: plate links (``"default"`` keeps PyBullet's). Bullet's multibody damping is a drag
+#: m v (d + d |v|) on every link, d = 0.04 by default, which the paper's system does not
+#: have. Measured on a frictionless spring oscillation over 20 natural periods: amplitude
+#: decays by 0.80 % with the default, kept to 4e-6 with 0 (error against the exact
+#: solution 8.8e-3 against 3.5e-3 x_s). On the stick-slip case at dt = 1e-5 the drag
+#: happens to cancel part of the time-discretisation error (1.22e-3 against 1.32e-3 x_s):
+#: the undamped model is kept, being the paper's.
+TUNED_BODY_SETTINGS: dict[str, float] = {"linearDamping": 0.0, "angularDamping": 0.0}
+
+#: Engine parameters of the ``"tuned"`` profile (`setPhysicsEngineParameter`), on top of
+#: ``fixedTimeStep = dt`` which both profiles set. Measured on the stick-slip case (dt 1e-5
+#: and 1e-4) and the reversal case (dt 1e-5), every one of these gives the defaults'
+#: trajectories to 1e-6 relative or better, so the defaults are kept (none is set):
+#: numSolverIterations 1, 10, 50 (default), 100; solverResidualThreshold 0 (default 1e-7);
+#: enableConeFriction 0 and 1; frictionERP 0 (default 0.2); contactERP and erp 0;
+#: warmStartingFactor 0 and 1 (default 0.1); contactSlop 0 (block started at z = 0).
+#: One resting contact of constant normal force against a motor-held plate is solved
+#: exactly in the first solver sweep; restitution is 0 by default.
+TUNED_ENGINE_SETTINGS: dict[str, float] = {}
+
+
+@dataclass
+class BulletModel:
+    """The connected physics client and the two multibodies a stepping loop needs."""
+
+    client: int
+    plate: int
+    block: int
+
+    #: Link indices: the plate box, the block's z carrier and the block box.
+    PLATE_LINK = 0
+    BLOCK_Z = 0
+    BLOCK_X = 1
+
+
+def _plate_max_force(scenario: Scenario) -> float:
+    inertia = PLATE_MASS_RATIO * scenario.mass * scenario.amplitude * scenario.omega_b**2
+    return PLATE_FORCE_MARGIN * (inertia + scenario.F_s)
+
+
+def _multibody(
+    p: Any,
+    client: int,
+    masses: list[float],
+    shapes: list[int],
+    positions: list[list[float]],
+    axes: list[list[float]],
+) -> int:
+    """A fixed-base multibody: a chain of prismatic links with the given masses, collision
+    shapes (-1 for none), joint frame offsets and axes."""
+    n = len(masses)
+    return int(
+        p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            baseVisualShapeIndex=-1,
+            basePosition=[0.0, 0.0, 0.0],
+            linkMasses=masses,
+            linkCollisionShapeIndices=shapes,
+            linkVisualShapeIndices=[-1] * n,
+            linkPositions=positions,
+            linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+            linkInertialFramePositions=[[0.0, 0.0, 0.0]] * n,
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+            linkParentIndices=list(range(n)),
+            linkJointTypes=[p.JOINT_PRISMATIC] * n,
+            linkJointAxis=axes,
+            physicsClientId=client,
+        )
+    )
+
+
+def build_model(spec: RunSpec) -> BulletModel:
+    """The plate and block of ``spec.scenario`` in a fresh ``DIRECT`` physics client.
+
+    The client has the settings of ``spec.profile`` and ``fixedTimeStep = spec.dt``; the
+    plate is at x_b(0) with velocity x_b'(0), the block at the run's start resting on it
+    with the coefficient of ``spec.friction`` (the one a switch starts with). The caller
+    owns the client and must disconnect it.
+    """
+    import pybullet as p
+
+    s = spec.scenario
+    client = int(p.connect(p.DIRECT))
+    kw = {"physicsClientId": client}
+    p.setGravity(0.0, 0.0, -s.gravity, **kw)
+    p.setPhysicsEngineParameter(fixedTimeStep=spec.dt, **kw)
+    if spec.profile == "tuned" and TUNED_ENGINE_SETTINGS:
+        p.setPhysicsEngineParameter(**TUNED_ENGINE_SETTINGS, **kw)
+
+    # Long enough that the block stays over the plate however far the plate moves.
+    half_x = 2.0 * (s.amplitude + 20.0 * s.x_s) + 4.0 * BLOCK_HALF
+    py, pz = PLATE_HALF_Y_Z
+    plate_box = p.createCollisionShape(p.GEOM_BOX, halfExtents=[half_x, py, pz], **kw)
+    plate = _multibody(
+        p, client, [PLATE_MASS_RATIO * s.mass], [plate_box], [[0.0, 0.0, -pz]], [[1.0, 0.0, 0.0]]
+    )
+    block_box = p.createCollisionShape(p.GEOM_BOX, halfExtents=[BLOCK_HALF] * 3, **kw)
+    block = _multibody(
+        p,
+        client,
+        [0.0, s.mass],
+        [-1, block_box],
+        [[0.0, 0.0, 0.0], [0.0, 0.0, BLOCK_HALF]],
+        [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]],
+    )
+    model = BulletModel(client, plate, block)
+
+    p.changeDynamics(plate, model.PLATE_LINK, lateralFriction=1.0, **kw)  # product: block's rules
+    p.changeDynamics(block, model.BLOCK_X, lateralFriction=spec.mu_start, **kw)
+    for body, link in ((plate, model.PLATE_LINK), (block, model.BLOCK_Z), (block, model.BLOCK_X)):
+        p.changeDynamics(body, link, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, **kw)
+        if spec.profile == "tuned":
+            p.changeDynamics(body, link, **TUNED_BODY_SETTINGS, **kw)
+    for joint in (model.BLOCK_Z, model.BLOCK_X):  # the default motors would hold the block
+        p.setJointMotorControl2(block, joint, p.VELOCITY_CONTROL, force=0.0, **kw)
+
+    xb, vb = float(s.plate_position(0.0)), float(s.plate_velocity(0.0))
+    p.resetJointState(plate, model.PLATE_LINK, xb, vb, **kw)
+    p.resetJointState(block, model.BLOCK_Z, -CONTACT_SLOP, 0.0, **kw)
+    p.resetJointState(block, model.BLOCK_X, spec.x0, spec.v0, **kw)
+    return model
+
+
+def _switch_rule(spec: RunSpec) -> Callable[[float, float, float, float], float]:
+    """The rule that picks the block's coefficient before each step (mode ``"switch"``).
+
+    The paper's law (eq. 1): while the block sticks, the bound is F_s; a stick may begin
+    where a slide ends only if the force needed to stick is within F_k (eq. 15);
+    otherwise the block slides on, reversed.
+
+    The decision uses what Bullet will do in the step: the spring force is explicit (at
+    the position p before the step), the normal force is N (measured constant) and the
+    plate's new velocity is its motor target s, so the friction force that keeps the block
+    on the plate through the step is F_need = m (s - v) / dt + k p. The solver sticks iff
+    |F_need| <= mu N. In a stick, |F_need| > F_s starts a slip in this step, with mu_k at
+    once. In a slide (mu_k), a step that the solver ends stuck is where the relative
+    velocity reaches 0; the stick is granted (mu_s from the next step) only if the force
+    needed to hold it, F_hold = k p + m (s - s_prev) / dt (eq. 15's m x'' + k x), is
+    within F_k -- else it is a reversal and mu_k stays.
+
+    Returns
+    -------
+    callable
+        ``rule(p, v, s, s_prev) -> mu``: the block's position and velocity before the
+        step, the plate velocity of this step and of the last one.
+    """
+    sc = spec.scenario
+    m_dt, k = sc.mass / spec.dt, sc.stiffness
+    mu_s, mu_k, F_s, F_k = sc.mu_s, sc.mu_k, sc.F_s, sc.F_k
+    # Relative rest at the start: the static bound applies from the first instant.
+    stuck = spec.v0 == float(sc.plate_velocity(0.0))
+
+    def predictive(p: float, v: float, s: float, s_prev: float) -> float:
+        nonlocal stuck
+        kp = k * p
+        if stuck:
+            if abs(m_dt * (s - v) + kp) <= F_s:
+                return mu_s
+            stuck = False  # slip begins in this step
+        elif abs(m_dt * (s - v) + kp) <= F_k and abs(kp + m_dt * (s - s_prev)) <= F_k:
+            stuck = True  # the solver stops the block in this step; hold it from the next
+        return mu_k
+
+    return predictive
+
+
+def _contact_forces(p: Any, model: BulletModel) -> tuple[float, float, int]:
+    """Friction on the block along x, normal force and number of contact points now."""
+    friction = normal = 0.0
+    points = p.getContactPoints(model.plate, model.block, physicsClientId=model.client)
+    for point in points:
+        # (.., 9 normalForce, 10 lateralFriction1, 11 its direction, 12, 13 the second):
+        # the lateral forces are those on body A (the plate).
+        friction -= point[10] * point[11][0] + point[12] * point[13][0]
+        normal += point[9]
+    return friction, normal, len(points)
+
+
+class BulletEngine(Engine):
+    """The wiper system in PyBullet (Bullet 3 multibodies): contact friction on a plate
+    driven by a velocity motor."""
+
+    name = "pybullet"
+    package = "pybullet"
+    distribution = "pybullet"
+    capabilities = Capabilities(
+        native_static_kinetic=False,
+        friction_modes=("kinetic", "static", "switch"),
+        normal_force=True,
+        stick_flag=False,
+        notes=(
+            "Bullet has one friction coefficient per body (a contact uses their product); "
+            "mu_s != mu_k only by emulation: 'switch' changes the block's lateralFriction "
+            "between steps with a predictive check of the force needed to stick. No stick "
+            "flag: the reported friction and normal force are the contact points' forces."
+        ),
+    )
+
+    def bare_steps_per_second(
+        self, scenario: Scenario, *, t_end: float, dt: float, friction: str, profile: str
+    ) -> float:
+        """Steps per second of bare PyBullet on this adapter's model, for the benchmark.
+
+        The same model, start and plate drive as `simulate`, stepped by the loop a PyBullet
+        user writes (plate motor target, spring and load force from the block's joint
+        state, ``stepSimulation``); nothing is recorded, no coefficient is switched.
+        """
+        import pybullet as p
+
+        spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
+        model = build_model(spec)
+        try:
+            t = np.arange(spec.steps + 1, dtype=np.float64) * dt
+            plate_v = (np.diff(scenario.plate_position(t)) / dt).tolist()
+            cid, plate, block = model.client, model.plate, model.block
+            k, load, fmax = scenario.stiffness, scenario.load, _plate_max_force(scenario)
+            x = spec.x0
+            start = time.perf_counter()
+            for v_plate in plate_v:
+                p.setJointMotorControl2(
+                    plate,
+                    0,
+                    p.VELOCITY_CONTROL,
+                    targetVelocity=v_plate,
+                    force=fmax,
+                    physicsClientId=cid,
+                )
+                p.applyExternalForce(
+                    block,
+                    1,
+                    [-k * x, 0.0, -load],
+                    [0.0, 0.0, 0.0],
+                    p.LINK_FRAME,
+                    physicsClientId=cid,
+                )
+                p.stepSimulation(physicsClientId=cid)
+                x = p.getJointState(block, 1, physicsClientId=cid)[0]
+            return spec.steps / (time.perf_counter() - start)
+        finally:
+            p.disconnect(physicsClientId=model.client)
+
+    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        import pybullet as p
+
+        model = build_model(spec)
+        try:
+            return self._step(p, model, spec, meta)
+        finally:
+            p.disconnect(physicsClientId=model.client)
+
+    def _step(self, p: Any, model: BulletModel, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        s, dt, every = spec.scenario, spec.dt, spec.record_every
+        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
+        steps = n_rec * every
+        t = np.arange(steps + 1, dtype=np.float64) * dt
+        plate_v = (np.diff(s.plate_position(t)) / dt).tolist()
+
+        cid, plate, block = model.client, model.plate, model.block
+        bx = model.BLOCK_X
+        k, load, fmax = s.stiffness, s.load, _plate_max_force(s)
+        velocity_control, link_frame = p.VELOCITY_CONTROL, p.LINK_FRAME
+        motor, push, step = p.setJointMotorControl2, p.applyExternalForce, p.stepSimulation
+        joint_state, dynamics = p.getJointState, p.changeDynamics
+        origin = [0.0, 0.0, 0.0]
+        rule = _switch_rule(spec) if spec.friction == "switch" else None
+        mu, switches = spec.mu_start, 0
+
+        rec = np.empty((5, n_rec + 1))  # x, v, x_b, v_b, friction; normal separately
+        normal = np.empty(n_rec + 1)
+        rec[:, 0] = spec.x0, spec.v0, s.plate_position(0.0), s.plate_velocity(0.0), 0.0
+        points_min = np.inf
+        x, v, s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
+        for r in range(1, n_rec + 1):
+            for i in range((r - 1) * every, r * every):
+                s_i = plate_v[i]
+                if rule is not None:
+                    mu_next = rule(x, v, s_i, s_prev)
+                    if mu_next != mu:
+                        dynamics(block, bx, lateralFriction=mu_next, physicsClientId=cid)
+                        mu, switches = mu_next, switches + 1
+                    s_prev = s_i
+                motor(
+                    plate, 0, velocity_control, targetVelocity=s_i, force=fmax, physicsClientId=cid
+                )
+                push(block, bx, [-k * x, 0.0, -load], origin, link_frame, physicsClientId=cid)
+                step(physicsClientId=cid)
+                x, v = joint_state(block, bx, physicsClientId=cid)[:2]
+            xb, vb = joint_state(plate, 0, physicsClientId=cid)[:2]
+            friction, normal[r], points = _contact_forces(p, model)
+            rec[:, r] = x, v, xb, vb, friction
+            points_min = min(points_min, points)
+
+        # The start has no step yet: it repeats the forces of the first recorded step.
+        rec[4, 0], normal[0] = rec[4, 1], normal[1]
+        x_b = rec[2]
+        track = np.abs(x_b - s.plate_position(t[::every]))
+        meta["steps"] = steps
+        meta["plate_tracking_error"] = float(track.max())
+        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
+        meta["contact_points_min"] = int(points_min)
+        meta["settings"] = dict(p.getPhysicsEngineParameters(physicsClientId=cid))
+        if rule is not None:
+            meta["coefficient_switches"] = switches
+        return Trajectory(
+            scenario=s,
+            t=t[::every],
+            x=rec[0].copy(),
+            v=rec[1].copy(),
+            x_b=x_b.copy(),
+            v_b=rec[3].copy(),
+            friction=rec[4].copy(),
+            normal=normal,
+            meta=meta,
+        )
