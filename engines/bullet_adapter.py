@@ -89,11 +89,11 @@ CONTACT_SLOP = 1e-5
 #: Body settings of the ``"tuned"`` profile, given to `changeDynamics` for the block and
 #: plate links (``"default"`` keeps PyBullet's). Bullet's multibody damping is a drag
 #: m v (d + d |v|) on every link, d = 0.04 by default, which the paper's system does not
-#: have. Measured on a frictionless spring oscillation over 20 natural periods: amplitude
-#: decays by 0.80 % with the default, kept to 4e-6 with 0 (error against the exact
-#: solution 8.8e-3 against 3.5e-3 x_s). On the stick-slip case at dt = 1e-5 the drag
-#: happens to cancel part of the time-discretisation error (1.22e-3 against 1.32e-3 x_s):
-#: the undamped model is kept, being the paper's.
+#: have. Measured at dt = 1e-5: a frictionless spring oscillation loses 0.80 % of its
+#: amplitude in 20 natural periods with the default, 4e-6 with 0; one coefficient
+#: (eta = 1, where the engine's friction is the paper's law) errs 5.1e-4 x_s with the
+#: default, 1.2e-5 x_s with 0. On the stick-slip case the switch's first-order error
+#: dominates and the drag happens to cancel a little of it (1.22e-3 against 1.32e-3 x_s).
 TUNED_BODY_SETTINGS: dict[str, float] = {"linearDamping": 0.0, "angularDamping": 0.0}
 
 #: Engine parameters of the ``"tuned"`` profile (`setPhysicsEngineParameter`), on top of
@@ -110,11 +110,13 @@ TUNED_ENGINE_SETTINGS: dict[str, float] = {}
 
 @dataclass
 class BulletModel:
-    """The connected physics client and the two multibodies a stepping loop needs."""
+    """The connected physics client, the two multibodies a stepping loop needs and the
+    plate motor's maximum force."""
 
     client: int
     plate: int
     block: int
+    plate_max_force: float
 
     #: Link indices: the plate box, the block's z carrier and the block box.
     PLATE_LINK = 0
@@ -193,7 +195,7 @@ def build_model(spec: RunSpec) -> BulletModel:
         [[0.0, 0.0, 0.0], [0.0, 0.0, BLOCK_HALF]],
         [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]],
     )
-    model = BulletModel(client, plate, block)
+    model = BulletModel(client, plate, block, _plate_max_force(s))
 
     p.changeDynamics(plate, model.PLATE_LINK, lateralFriction=1.0, **kw)  # product: block's rules
     p.changeDynamics(block, model.BLOCK_X, lateralFriction=spec.mu_start, **kw)
@@ -303,7 +305,7 @@ class BulletEngine(Engine):
             t = np.arange(spec.steps + 1, dtype=np.float64) * dt
             plate_v = (np.diff(scenario.plate_position(t)) / dt).tolist()
             cid, plate, block = model.client, model.plate, model.block
-            k, load, fmax = scenario.stiffness, scenario.load, _plate_max_force(scenario)
+            k, load, fmax = scenario.stiffness, scenario.load, model.plate_max_force
             x = spec.x0
             start = time.perf_counter()
             for v_plate in plate_v:
@@ -347,7 +349,7 @@ class BulletEngine(Engine):
 
         cid, plate, block = model.client, model.plate, model.block
         bx = model.BLOCK_X
-        k, load, fmax = s.stiffness, s.load, _plate_max_force(s)
+        k, load, fmax = s.stiffness, s.load, model.plate_max_force
         velocity_control, link_frame = p.VELOCITY_CONTROL, p.LINK_FRAME
         motor, push, step = p.setJointMotorControl2, p.applyExternalForce, p.stepSimulation
         joint_state, dynamics = p.getJointState, p.changeDynamics

@@ -1,0 +1,256 @@
+"""The PyBullet adapter against the exact reference: issue 3's bars and the friction law.
+
+Every run here is the real engine at dt = 1e-5 (the bars' step) unless a check is about
+dt; each case is a few thousand to ~2.4e4 steps (a fraction of a second to ~1 s each).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from compare.events import extract_events
+from engines.bullet_adapter import BulletEngine, build_model
+from reference import Scenario, Trajectory
+from reference.solver import solve
+
+pybullet = pytest.importorskip("pybullet")
+
+DT = 1e-5
+ENGINE = BulletEngine()
+#: The issue's stick-slip case (wiper m, k, mu_s, P).
+STICK_SLIP = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
+#: The same with one coefficient (eta = 1): the engine's own friction is then the
+#: paper's law, no switch involved.
+ONE_COEFFICIENT = Scenario.from_dimensionless(3.0, 0.5, 1.0)
+#: Continuous sticking: alpha (1 - Omega^2) = 0.43 < eta, inside eq. (8)'s region.
+CONTINUOUS_STICK = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
+#: Two reversals where the force needed to stick is 0.74 and 0.70 F_s, between eta = 0.5
+#: and 1: the paper's law slides on (eq. 15); "mu_s at every stop" would stick there.
+REVERSAL = Scenario.from_dimensionless(2.0, 0.5, 0.5)
+#: Relative speed under which a sample is at rest, as a fraction of the speed scale
+#: max(A omega_b, x_s omega). Bullet's stick leaves the relative velocity at rounding
+#: level (measured 1.7e-18 of the scale); a slide sample is at least one step of friction
+#: deceleration away (measured 1.5e-3 of the scale).
+REST_FRACTION = 1e-9
+
+
+def _error(scenario: Scenario, traj: Trajectory) -> float:
+    """max |x - x_ref| / x_s against the exact solution at the run's samples."""
+    ref = solve(scenario, float(traj.t[-1])).sample(traj.t)
+    return float(np.max(np.abs(traj.x - ref.x)) / scenario.x_s)
+
+
+def _kinds(traj: Trajectory) -> list[str]:
+    """Event kinds of a run, from the harness's own event extraction."""
+    return [e.kind for e in extract_events(traj)]
+
+
+@pytest.fixture(scope="module")
+def stick_slip() -> dict[str, Trajectory]:
+    return {
+        profile: ENGINE.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT, profile=profile)
+        for profile in ("default", "tuned")
+    }
+
+
+@pytest.mark.parametrize(("profile", "measured"), [("default", 1.22e-3), ("tuned", 1.32e-3)])
+def test_stick_slip_accuracy(
+    stick_slip: dict[str, Trajectory], profile: str, measured: float
+) -> None:
+    """Issue 3's bar is 0.01 x_s; measured 1.22e-3 (default) and 1.32e-3 x_s (tuned). The
+    switch's first-order error dominates (one coefficient errs 1.2e-5 x_s, below); the
+    default's drag happens to cancel a little of it. Asserted to 10 % of the measurement."""
+    err = _error(STICK_SLIP, stick_slip[profile])
+    assert 0.9 * measured < err < 1.1 * measured, f"max |x - x_ref| = {err:.3g} x_s"
+
+
+def test_stick_slip_error_is_first_order_in_dt(stick_slip: dict[str, Trajectory]) -> None:
+    """dt = 1e-4 (386 steps): measured 1.94e-2 x_s, 14.7x the 1e-5 figure (first order,
+    the transition steps' share growing with dt). Bars: 10x to 20x."""
+    coarse = ENGINE.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=10 * DT)
+    ratio = _error(STICK_SLIP, coarse) / _error(STICK_SLIP, stick_slip["tuned"])
+    assert 10 < ratio < 20, ratio
+
+
+@pytest.mark.parametrize("profile", ["default", "tuned"])
+def test_stick_slip_events_kind_for_kind(stick_slip: dict[str, Trajectory], profile: str) -> None:
+    traj = stick_slip[profile]
+    sol = solve(STICK_SLIP, float(traj.t[-1]))
+    assert _kinds(traj) == [e.kind for e in sol.events]
+
+
+def test_plate_tracks_the_prescribed_motion(stick_slip: dict[str, Trajectory]) -> None:
+    """The velocity motor given the secant lands the plate on x_b every step: measured
+    3.2e-18 x_s (rounding of x_b ~ 6 mm). Bar 1e-14 x_s."""
+    for traj in stick_slip.values():
+        assert traj.meta["plate_tracking_error_xs"] < 1e-14
+        track = np.max(np.abs(traj.x_b - STICK_SLIP.plate_position(traj.t))) / STICK_SLIP.x_s
+        assert track < 1e-14
+
+
+def test_friction_and_normal_forces(stick_slip: dict[str, Trajectory]) -> None:
+    """The contact points' forces: F_k against the relative velocity in every slide,
+    within F_s in sticks, N = m g + P, and relative rest in sticks. Tolerance 1e-10
+    relative: measured 4.4e-12 (a resting contact at the slop depth, solved exactly). The
+    case slides 91 % of its samples and sticks 9 %."""
+    s, rel = STICK_SLIP, 1e-10
+    traj = stick_slip["tuned"]
+    assert traj.normal is not None
+    np.testing.assert_allclose(traj.normal, s.normal_force, rtol=rel)
+    assert np.all(np.abs(traj.friction) <= s.F_s * (1 + rel))
+    scale = max(s.amplitude * s.omega_b, s.x_s * s.omega_n)
+    sliding = np.abs(traj.v_rel) > REST_FRACTION * scale
+    sliding[0] = False  # the start repeats the first step's forces
+    assert sliding.sum() > 0.5 * len(traj.t) and (~sliding).sum() > 0.05 * len(traj.t)
+    np.testing.assert_allclose(
+        traj.friction[sliding], -np.sign(traj.v_rel[sliding]) * s.F_k, rtol=rel
+    )
+    assert np.max(np.abs(traj.v_rel[~sliding])) < 1e-15 * scale
+
+
+@pytest.mark.parametrize("profile", ["default", "tuned"])
+def test_one_coefficient_matches_the_reference(profile: str) -> None:
+    """eta = 1, friction "kinetic": no emulation, only Bullet. Measured 5.1e-4 x_s with the
+    default damping drag, 1.2e-5 x_s without it (tuned); bars 10 % above."""
+    s = ONE_COEFFICIENT
+    traj = ENGINE.simulate(s, t_end=2 * s.period_b, dt=DT, friction="kinetic", profile=profile)
+    bar = {"default": 5.6e-4, "tuned": 1.3e-5}[profile]
+    assert _error(s, traj) < bar
+    assert _kinds(traj) == [e.kind for e in solve(s, float(traj.t[-1])).events]
+
+
+def test_default_damping_decays_a_free_oscillation() -> None:
+    """Frictionless (mu_k = 0), still plate, from x_s at rest, 20 natural periods: the
+    default link damping (a drag the paper has no term for) loses 0.80 % of the amplitude
+    in the last period, the tuned profile 4e-6 (semi-implicit Euler keeps it). Bars: more
+    than 0.5 % and less than 1e-5."""
+    s = STICK_SLIP.replace(mu_k=0.0, amplitude=0.0)
+    loss = {}
+    for profile in ("default", "tuned"):
+        traj = ENGINE.simulate(
+            s, t_end=20 * s.period_n, dt=DT, friction="kinetic", profile=profile, x0=s.x_s, v0=0.0
+        )
+        last = traj.t > traj.t[-1] - s.period_n
+        loss[profile] = abs(1.0 - np.max(np.abs(traj.x[last])) / s.x_s)
+        assert np.all(traj.friction == 0.0)
+    assert loss["default"] > 5e-3 and loss["tuned"] < 1e-5, loss
+
+
+@pytest.mark.parametrize("profile", ["default", "tuned"])
+def test_continuous_stick_creep(profile: str) -> None:
+    """Issue 3's bar, 1e-4 x_s over 20 surface periods; measured exactly 0: the block
+    moves with the plate's solved velocity, to the last bit."""
+    s = CONTINUOUS_STICK
+    traj = ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile)
+    creep = np.max(np.abs(traj.x - traj.x_b)) / s.x_s
+    assert creep < 1e-12, f"max |x - x_b| = {creep:.3g} x_s"
+
+
+def test_reversal_follows_the_papers_law() -> None:
+    """Where a slide ends with |f| between eta and 1 the block slides on (eq. 15): the
+    switch keeps the reference's events, error measured 7.8e-4 x_s (bar 1e-3)."""
+    s = REVERSAL
+    sol = solve(s, s.period_b + 10 * DT)
+    reversals = [e for e in sol.events if e.kind == "reversal"]
+    a_b = -s.amplitude * s.omega_b**2 * np.sin(s.omega_b * np.array([e.t for e in reversals]))
+    f = np.abs(s.stiffness * np.array([e.x for e in reversals]) + s.mass * a_b) / s.F_s
+    assert len(f) > 0 and np.all((s.eta < f) & (f < 1)), f"the case must distinguish: {f}"
+    traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
+    assert _kinds(traj) == [e.kind for e in sol.events]
+    assert _error(s, traj) < 1e-3
+
+
+def _public_loop(steps: int, plate_mu: float, block_mu: float) -> tuple[list[float], list[float]]:
+    """The kinetic stick-slip run stepped by a plain loop of PyBullet calls on
+    `build_model`'s model, with the given plate and block coefficients: block positions
+    and friction on the block (from the contact points) after each step."""
+    s = STICK_SLIP
+    spec = ENGINE._validate(s, steps * DT, DT, None, None, "kinetic", "tuned", 1)
+    model = build_model(spec)
+    cid, plate, block = model.client, model.plate, model.block
+    try:
+        pybullet.changeDynamics(plate, 0, lateralFriction=plate_mu, physicsClientId=cid)
+        pybullet.changeDynamics(block, 1, lateralFriction=block_mu, physicsClientId=cid)
+        secant = np.diff(s.plate_position(np.arange(steps + 1) * DT)) / DT
+        x, xs, friction = spec.x0, [], []
+        for v_plate in secant:
+            pybullet.setJointMotorControl2(
+                plate,
+                0,
+                pybullet.VELOCITY_CONTROL,
+                targetVelocity=float(v_plate),
+                force=model.plate_max_force,
+                physicsClientId=cid,
+            )
+            force = [-s.stiffness * x, 0.0, -s.load]
+            pybullet.applyExternalForce(
+                block, 1, force, [0.0, 0.0, 0.0], pybullet.LINK_FRAME, physicsClientId=cid
+            )
+            pybullet.stepSimulation(physicsClientId=cid)
+            x = pybullet.getJointState(block, 1, physicsClientId=cid)[0]
+            points = pybullet.getContactPoints(plate, block, physicsClientId=cid)
+            xs.append(x)
+            friction.append(-sum(c[10] * c[11][0] + c[12] * c[13][0] for c in points))
+        return xs, friction
+    finally:
+        pybullet.disconnect(physicsClientId=cid)
+
+
+def test_adapter_equals_the_public_api() -> None:
+    """A plain loop of public PyBullet calls on the same model gives the adapter's numbers
+    bit for bit (nothing is hidden or changed)."""
+    steps = 500
+    traj = ENGINE.simulate(STICK_SLIP, t_end=steps * DT, dt=DT, friction="kinetic")
+    x, friction = _public_loop(steps, 1.0, STICK_SLIP.mu_k)
+    np.testing.assert_array_equal(traj.x[1:], x)
+    np.testing.assert_array_equal(traj.friction[1:], friction)
+
+
+@pytest.mark.parametrize(("plate_mu", "block_mu"), [(0.5, 0.8), (2.0, 0.2)])
+def test_bullet_multiplies_the_coefficients(plate_mu: float, block_mu: float) -> None:
+    """Any split of mu_k = 0.4 between plate and block slides alike: Bullet's combined
+    coefficient is the product (the adapter's plate keeps 1). Measured equal to 1e-12."""
+    x_ref, f_ref = _public_loop(500, 1.0, STICK_SLIP.mu_k)
+    x, f = _public_loop(500, plate_mu, block_mu)
+    np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12 * STICK_SLIP.x_s)
+    np.testing.assert_allclose(f, f_ref, rtol=1e-12, atol=0)
+    assert np.max(np.abs(f)) == pytest.approx(STICK_SLIP.F_k, rel=1e-10)
+
+
+def test_runs_leave_no_client_connected() -> None:
+    """Each run connects its own DIRECT client and disconnects it: none is left over."""
+    before = _connected_clients()
+    ENGINE.simulate(STICK_SLIP, t_end=100 * DT, dt=DT)
+    assert _connected_clients() == before
+
+
+def _connected_clients() -> list[int]:
+    return [c for c in range(64) if pybullet.isConnected(physicsClientId=c)]
+
+
+def test_capabilities_are_honest() -> None:
+    caps = ENGINE.capabilities
+    assert not caps.native_static_kinetic
+    assert caps.normal_force and not caps.stick_flag
+    assert "native" not in caps.friction_modes
+    assert "emulation" in caps.notes
+    with pytest.raises(ValueError, match="friction must be one of"):
+        ENGINE.simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"dt": STICK_SLIP.period_n / 10}, "dt must be in"),
+        ({"t_end": 0.0}, "t_end must be"),
+        ({"t_end": -1.0}, "t_end must be"),
+        ({"friction": "coulomb"}, "friction must be one of"),
+        ({"profile": "fast"}, "profile must be one of"),
+        ({"record_every": 0}, "record_every must be"),
+    ],
+)
+def test_bad_input(kwargs: dict[str, object], match: str) -> None:
+    args: dict[str, object] = {"t_end": 1e-3, "dt": DT, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        ENGINE.simulate(STICK_SLIP, **args)  # type: ignore[arg-type]
