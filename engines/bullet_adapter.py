@@ -32,8 +32,8 @@ The block starts resting at its contact equilibrium: PyBullet lets a contact sin
 contact slop (``m_linearSlop = 1e-5`` m, set by its physics server) before it pushes back,
 so the block's z joint starts at -`CONTACT_SLOP`. Started at z = 0 it falls through the
 slop for 11 steps at dt = 1e-5 with no normal (and no friction) force, then lands with a
-normal force spike of 11 N (16 N); from the slop depth N = m g + P exactly (measured, to
-rounding, in every step of the stick-slip case).
+normal force spike of 8.0 N (11 N); from the slop depth N = m g + P to 4e-12 relative
+(measured in every step of the stick-slip case).
 
 After a step the block's joint position is already the one consistent with its velocity
 (no lag to correct, unlike Chipmunk): in a stick the block sits on the plate to rounding.
@@ -348,7 +348,7 @@ class BulletEngine(Engine):
         plate_v = (np.diff(s.plate_position(t)) / dt).tolist()
 
         cid, plate, block = model.client, model.plate, model.block
-        bx = model.BLOCK_X
+        bx, pl = model.BLOCK_X, model.PLATE_LINK
         k, load, fmax = s.stiffness, s.load, model.plate_max_force
         velocity_control, link_frame = p.VELOCITY_CONTROL, p.LINK_FRAME
         motor, push, step = p.setJointMotorControl2, p.applyExternalForce, p.stepSimulation
@@ -372,12 +372,12 @@ class BulletEngine(Engine):
                         mu, switches = mu_next, switches + 1
                     s_prev = s_i
                 motor(
-                    plate, 0, velocity_control, targetVelocity=s_i, force=fmax, physicsClientId=cid
+                    plate, pl, velocity_control, targetVelocity=s_i, force=fmax, physicsClientId=cid
                 )
                 push(block, bx, [-k * x, 0.0, -load], origin, link_frame, physicsClientId=cid)
                 step(physicsClientId=cid)
                 x, v = joint_state(block, bx, physicsClientId=cid)[:2]
-            xb, vb = joint_state(plate, 0, physicsClientId=cid)[:2]
+            xb, vb = joint_state(plate, pl, physicsClientId=cid)[:2]
             friction, normal[r], points = _contact_forces(p, model)
             rec[:, r] = x, v, xb, vb, friction
             points_min = min(points_min, points)
@@ -392,6 +392,8 @@ class BulletEngine(Engine):
         meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
         meta["contact_points_min"] = int(points_min)
         meta["settings"] = dict(p.getPhysicsEngineParameters(physicsClientId=cid))
+        if spec.profile == "tuned":
+            meta["settings"].update(TUNED_ENGINE_SETTINGS, **TUNED_BODY_SETTINGS)
         if rule is not None:
             meta["coefficient_switches"] = switches
         return Trajectory(
