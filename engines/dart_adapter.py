@@ -1,0 +1,362 @@
+"""DART (dartpy 6.20) adapter: the wiper block resting on a velocity-driven plate.
+
+The model, in SI units (x along the plate, y up, gravity (0, -g, 0), plate top at y = 0):
+
+- the plate is a skeleton with a prismatic joint along x from the world whose actuator
+  type is ``VELOCITY``: DART treats such a joint as kinematic (the contact impulses do not
+  move it) and integrates its position with the commanded velocity. The command before
+  every step is the secant (x_b(t + dt) - x_b(t)) / dt, so the plate lands on x_b at
+  every step (measured tracking error max |x_plate - x_b| / x_s = 3e-18, rounding) and
+  still drags the block through contact friction. ``SERVO`` tracks to 2e-11 x_s and
+  ``ACCELERATION`` (the secant's difference as command) drifts by x_s; the plate's mass
+  does not enter (measured: 1 kg and 1 t give the same trajectory bit for bit);
+- the block is a skeleton on a `TranslationalJoint2D` in the XY plane (x and y
+  translation, no rotation: the paper's block has one degree of freedom and must not
+  tip), a box with collision resting on a box on the plate, pressed by gravity and the
+  load P (a joint force on the y DoF, set before every step: `World.step` clears forces
+  and commands after each step);
+- the spring is -k x on the block's x DoF (rest position 0). ``"tuned"`` applies it as a
+  joint force set before each step from the current position; ``"default"`` uses DART's
+  own spring element (``setSpringStiffness``/``setRestPosition``), what a new user
+  reaches for. DART integrates joint springs implicitly (the force acts at the position
+  the step ends at, -k (x + dt v*)), which damps the oscillation numerically by
+  zeta = k dt / (2 m omega_n) (3e-3 at dt = 1e-5: measured 3 % amplitude lost in two
+  free natural periods, none with the applied force). On the stick-slip case at
+  dt = 1e-5 that is 2.4e-2 x_s of error against 1.3e-3 x_s (1e-4: 0.20 against
+  1.9e-2 x_s);
+- friction is the contact's Coulomb friction. DART combines two shapes' coefficients
+  with the *minimum* (measured with plate/block coefficients 0.5/0.4, 0.4/0.5, 2/0.4:
+  the bound is 0.4 N every time; the source, ``ContactSurface.cpp``, takes
+  ``std::min``), so both shapes get the coefficient in force. Its "primary"/"secondary"
+  coefficients are two tangent *directions*, not static and kinetic: DART has one
+  Coulomb coefficient, no mu_s != mu_k.
+
+DART steps semi-implicit Euler: forces give the unconstrained velocity, the contact LCP
+adds the impulses, positions are integrated with the new velocity. The position after a
+step is therefore already the one its velocity leads to (no lag to correct, unlike
+Chipmunk), and the reported friction and normal forces are the block's generalized
+constraint forces (`Skeleton.getConstraintForces`: the contact impulses of the step / dt,
+summed over the box's contact points) -- the friction on the x DoF, the normal force on
+the y DoF. In a stick the friction equals the force needed to stick,
+m (s - v*) / dt, to 5e-14 F_s (measured), and the normal force is m g + P to rounding.
+
+Friction modes: ``"kinetic"`` and ``"static"`` keep one coefficient. ``"switch"``
+emulates the paper's law (eqs. 1, 15) by switching both shapes' coefficient before each
+step with a predictive check of the force needed to stick (see `_switch_rule`).
+
+Found in dartpy 6.20 and worked around (both are modelling findings):
+
+- `TranslationalJoint2D.setZXPlane` (and ``setYZPlane``) report the new axes but the
+  joint keeps moving in the XY plane (its relative Jacobian stays x, y); the model uses
+  the XY plane with gravity along -y;
+- the default primary LCP solver (Dantzig) fails on every contact step of this model:
+  the 2-D block has no z DoF, so the contacts' z friction rows are empty and the LCP
+  matrix is singular (with a 3-DoF `TranslationalJoint` block it solves). A default
+  `World` then falls back silently to its secondary PGS solver, whose answer is exact
+  here (friction at mu N to rounding, no creep); with the fallback removed the block
+  falls through the plate. Both profiles keep this default (see `TUNED_SETTINGS`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from reference import Scenario, Trajectory
+
+from .base import Capabilities, Engine, RunSpec
+
+__all__ = ["TUNED_SETTINGS", "DartEngine", "DartModel", "build_model"]
+
+#: Block size and plate thickness [m]. Without rotation and with a flat contact the sizes
+#: do not enter the dynamics; 1 cm is a wiper lip's scale.
+BLOCK_SIZE = 1e-2
+#: Plate mass [kg]. The VELOCITY-actuated plate is kinematic, so its mass does not enter
+#: (measured: 1 kg and 1000 kg give bit-identical runs); it only has to be positive.
+PLATE_MASS = 1.0
+
+#: Settings of the ``"tuned"`` profile; ``"default"`` keeps `dart.simulation.World()`'s
+#: and DART's joint spring. Only the spring model changes; every other option was measured
+#: on the stick-slip case (switch, dt = 1e-5, 2 periods) and left at its default:
+#:
+#: - collision detector: FCL with primitive shapes (the default); DART's and ODE's
+#:   detectors give bit-identical runs, FCL with mesh shapes is 1.5x slower, Bullet lets
+#:   the block sink 1.5e-7 m and its normal force alternates between 0 and 2x (m g + P);
+#: - LCP solver: Dantzig, falling back to PGS (the default). Dantzig fails on every step
+#:   (see the module notes), so the default's numbers are PGS's. PGS as the only solver
+#:   gives the same run at dt = 1e-5, 1.4x faster, but at dt = 1e-4 it reports failure
+#:   from the first step and DART zeroes the impulses (the block falls through the plate;
+#:   more iterations do not help); as the fallback its answer is taken. Dantzig alone
+#:   drops the block at once. A 3-DoF `TranslationalJoint` block lets Dantzig solve, but
+#:   the block sinks 4e-11 m, N varies by 5e-6 relative and the stick creeps 2e-8 x_s,
+#:   against exactly 0 with the 2-D block;
+#: - split impulse, the matrix-free contact solver: bit-identical (nothing penetrates:
+#:   the block rests at y = h / 2 exactly);
+#: - deactivation (sleeping, on by default): bit-identical, also over a full surface
+#:   period of the paper's wiper case (1.4e5 steps, slow plate reversals).
+TUNED_SETTINGS: dict[str, Any] = {
+    # The applied force -k x (symplectic Euler, energy-conserving) instead of DART's
+    # implicit joint spring (numerically damped): 1.3e-3 against 2.4e-2 x_s at dt = 1e-5.
+    "spring": "force",
+}
+
+
+@dataclass
+class DartModel:
+    """The built world and the joints and aspects a stepping loop needs."""
+
+    world: Any
+    plate_joint: Any
+    block: Any
+    block_joint: Any
+    #: The block's and the plate's `DynamicsAspect` (both carry the coefficient in force).
+    aspects: tuple[Any, Any]
+    #: ``"force"`` (-k x applied before each step) or ``"joint"`` (DART's joint spring).
+    spring: str
+
+
+def _spring_model(spec: RunSpec) -> str:
+    return str(TUNED_SETTINGS["spring"]) if spec.profile == "tuned" else "joint"
+
+
+def _box(body: Any, size: list[float], offset: list[float], mu: float) -> Any:
+    """A box shape on ``body`` that collides, with friction coefficient ``mu``."""
+    import dartpy as dart
+
+    node = body.createShapeNode(dart.dynamics.BoxShape(size))
+    node.setRelativeTranslation(offset)
+    node.createCollisionAspect()
+    aspect = node.createDynamicsAspect()
+    aspect.setFrictionCoeff(mu)
+    return aspect
+
+
+def build_model(spec: RunSpec) -> DartModel:
+    """The plate, block and spring of ``spec.scenario`` in a fresh world.
+
+    The world has the settings of ``spec.profile``, the block the state of the run's
+    start and the coefficient of ``spec.friction`` (the one a switch starts with); the
+    plate's velocity command and the load are left for the stepping loop to set.
+    """
+    import dartpy as dart
+
+    s, h = spec.scenario, BLOCK_SIZE
+    world = dart.simulation.World()
+    world.setTimeStep(spec.dt)
+    world.setGravity([0.0, -s.gravity, 0.0])
+
+    plate = dart.dynamics.Skeleton("plate")
+    plate_joint, plate_body = plate.createPrismaticJointAndBodyNodePair()
+    plate_joint.setAxis([1.0, 0.0, 0.0])
+    plate_joint.setActuatorType(dart.dynamics.ActuatorType.VELOCITY)
+    plate_body.setMass(PLATE_MASS)
+    # Wide enough that the block stays over the plate however far the plate moves.
+    width = 4.0 * (s.amplitude + 20.0 * s.x_s) + 4.0 * h
+    plate_aspect = _box(plate_body, [width, h, 10 * h], [0.0, -h / 2, 0.0], spec.mu_start)
+    plate_joint.setPosition(0, float(s.plate_position(0.0)))
+    plate_joint.setVelocity(0, float(s.plate_velocity(0.0)))
+
+    block = dart.dynamics.Skeleton("block")
+    block_joint, block_body = block.createTranslationalJoint2DAndBodyNodePair()
+    block_joint.setXYPlane()  # DoF 0 = x, DoF 1 = y (the only plane that works, see above)
+    block_body.setMass(s.mass)
+    block_aspect = _box(block_body, [h, h, h], [0.0, 0.0, 0.0], spec.mu_start)
+    block_joint.setPositions([spec.x0, h / 2])
+    block_joint.setVelocities([spec.v0, 0.0])
+    spring = _spring_model(spec)
+    if spring == "joint":
+        block_joint.setSpringStiffness(0, s.stiffness)
+        block_joint.setRestPosition(0, 0.0)
+
+    world.addSkeleton(plate)
+    world.addSkeleton(block)
+    return DartModel(world, plate_joint, block, block_joint, (block_aspect, plate_aspect), spring)
+
+
+def _unconstrained_velocity(spec: RunSpec, spring: str) -> Callable[[float, float], float]:
+    """v*(x, v): the block's velocity after a step's forces, before the contact impulse.
+
+    With the applied force, m (v* - v) = -dt k x. DART's joint spring acts at the end
+    position, m (v* - v) = -dt k (x + dt v*). The contact impulse then acts on the mass m
+    alone (in a stick the friction equals m (s - v*) / dt to 5e-14 F_s, measured for
+    both).
+    """
+    m, k, dt = spec.scenario.mass, spec.scenario.stiffness, spec.dt
+    if spring == "joint":
+        implicit = m + dt * dt * k
+        return lambda x, v: (m * v - dt * k * x) / implicit
+    ratio = dt * k / m
+    return lambda x, v: v - ratio * x
+
+
+def _switch_rule(spec: RunSpec, spring: str) -> Callable[[float, float, float, float], float]:
+    """The rule that picks the coefficient before each step (mode ``"switch"``).
+
+    The paper's law (eq. 1): while the block sticks, the bound is F_s; a stick may begin
+    where a slide ends only if the force needed to stick is within F_k (eq. 15);
+    otherwise the block slides on, reversed.
+
+    The decision uses what DART will do in the step: the spring and load are known
+    forces and the plate velocity s is commanded, so the friction that keeps the block on
+    the plate through the step is exactly F_need = m (s - v*) / dt (see
+    `_unconstrained_velocity`). The LCP sticks iff |F_need| <= mu N. In a stick,
+    |F_need| > F_s starts a slip in this step, with mu_k at once. In a slide (mu_k), a
+    step with |F_need| <= F_k is the one that ends at relative rest; the stick is granted
+    (mu_s from the next step) only if the force needed to hold it through the next step,
+    from the position x + s dt and velocity s it ends with, is within F_k (eq. 15's
+    m x_b'' + k x, discretised) -- else it is a reversal and mu_k stays.
+
+    Returns
+    -------
+    callable
+        ``rule(x, v, s, s_next) -> mu``: the block's position and velocity before the
+        step, the plate velocity of this step and of the next one.
+    """
+    sc = spec.scenario
+    m_dt, dt = sc.mass / spec.dt, spec.dt
+    mu_s, mu_k, F_s, F_k = sc.mu_s, sc.mu_k, sc.F_s, sc.F_k
+    v_star = _unconstrained_velocity(spec, spring)
+    # Relative rest at the start: the static bound applies from the first instant.
+    stuck = spec.v0 == float(sc.plate_velocity(0.0))
+
+    def rule(x: float, v: float, s: float, s_next: float) -> float:
+        nonlocal stuck
+        if stuck:
+            if abs(m_dt * (s - v_star(x, v))) <= F_s:
+                return mu_s
+            stuck = False  # slip begins in this step
+        elif abs(m_dt * (s - v_star(x, v))) <= F_k:
+            # The LCP stops the block in this step; hold it from the next if eq. 15 allows.
+            stuck = abs(m_dt * (s_next - v_star(x + s * dt, s))) <= F_k
+        return mu_k
+
+    return rule
+
+
+def _plate_commands(scenario: Scenario, dt: float, steps: int) -> list[float]:
+    """Secant plate velocities of steps 0 .. steps (one more for the switch's look-ahead)."""
+    t = np.arange(steps + 2, dtype=np.float64) * dt
+    return (np.diff(scenario.plate_position(t)) / dt).tolist()
+
+
+class DartEngine(Engine):
+    """The wiper system in DART 6.20 (dartpy): contact friction on a velocity-driven plate."""
+
+    name = "dart"
+    package = "dartpy"
+    distribution = "dartpy"
+    capabilities = Capabilities(
+        native_static_kinetic=False,
+        friction_modes=("kinetic", "static", "switch"),
+        normal_force=True,
+        stick_flag=False,
+        notes=(
+            "DART has one Coulomb coefficient per shape (a contact uses the minimum; "
+            "'primary'/'secondary' are tangent directions, not static/kinetic); "
+            "mu_s != mu_k only by the emulated 'switch' (coefficient changed between "
+            "steps by a predictive check of the paper's law). The plate's velocity is "
+            "prescribed exactly (VELOCITY actuator). Friction and normal force are the "
+            "block's generalized contact constraint forces. The Dantzig LCP solver fails "
+            "on this 2-D model every step; DART's PGS fallback solves it. Default profile: "
+            "DART's implicit joint spring (numerically damped); tuned: an applied -k x."
+        ),
+    )
+
+    def bare_steps_per_second(
+        self, scenario: Scenario, *, t_end: float, dt: float, friction: str, profile: str
+    ) -> float:
+        """Steps per second of bare dartpy on this adapter's model, for the benchmark.
+
+        The same model, start and plate drive as `simulate`, stepped by the loop a dartpy
+        user writes (plate command, load, spring force for the tuned profile,
+        `World.step`); nothing is read or recorded, no coefficient is switched.
+        """
+        spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
+        model = build_model(spec)
+        commands = _plate_commands(scenario, dt, spec.steps)[: spec.steps]
+        plate, joint, step = model.plate_joint, model.block_joint, model.world.step
+        load, k, applied = -scenario.load, scenario.stiffness, model.spring == "force"
+        start = time.perf_counter()
+        for command in commands:
+            plate.setCommand(0, command)
+            joint.setForce(1, load)
+            if applied:
+                joint.setForce(0, -k * joint.getPosition(0))
+            step()
+        return spec.steps / (time.perf_counter() - start)
+
+    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        s, dt = spec.scenario, spec.dt
+        model = build_model(spec)
+        every = spec.record_every
+        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
+        steps = n_rec * every
+        commands = _plate_commands(s, dt, steps)
+
+        plate, joint, block = model.plate_joint, model.block_joint, model.block
+        step, aspects = model.world.step, model.aspects
+        get_position, get_velocity = joint.getPosition, joint.getVelocity
+        set_command, set_force = plate.setCommand, joint.setForce
+        load, k, applied = -s.load, s.stiffness, model.spring == "force"
+        rule = _switch_rule(spec, model.spring) if spec.friction == "switch" else None
+        mu, switches = spec.mu_start, 0
+
+        out = np.empty((n_rec + 1, 6))  # x, v, x_plate, v_plate, friction, normal
+        x, v = spec.x0, spec.v0
+        out[0, :4] = x, v, plate.getPosition(0), plate.getVelocity(0)
+        for r in range(1, n_rec + 1):
+            for i in range((r - 1) * every, r * every):
+                if rule is not None:
+                    mu_next = rule(x, v, commands[i], commands[i + 1])
+                    if mu_next != mu:
+                        for aspect in aspects:
+                            aspect.setFrictionCoeff(mu_next)
+                        mu, switches = mu_next, switches + 1
+                set_command(0, commands[i])
+                set_force(1, load)
+                if applied:
+                    set_force(0, -k * x)
+                step()
+                x, v = get_position(0), get_velocity(0)
+            f_x, f_y = block.getConstraintForces()
+            out[r] = x, v, plate.getPosition(0), plate.getVelocity(0), f_x, f_y
+        # The start has no step yet: it repeats the forces of the first recorded step.
+        out[0, 4:] = out[1, 4:]
+
+        t = np.arange(steps + 1, dtype=np.float64)[::every] * dt
+        track = np.abs(out[:, 2] - s.plate_position(t))
+        meta["steps"] = steps
+        meta["spring"] = model.spring
+        meta["settings"] = _settings(model.world)
+        meta["plate_tracking_error"] = float(track.max())
+        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        if rule is not None:
+            meta["coefficient_switches"] = switches
+        return Trajectory(
+            scenario=s,
+            t=t,
+            x=out[:, 0].copy(),
+            v=out[:, 1].copy(),
+            x_b=out[:, 2].copy(),
+            v_b=out[:, 3].copy(),
+            friction=out[:, 4].copy(),
+            normal=out[:, 5].copy(),
+            meta=meta,
+        )
+
+
+def _settings(world: Any) -> dict[str, Any]:
+    """The world's solver settings, for the trajectory's provenance."""
+    solver = world.getConstraintSolver()
+    secondary = solver.getSecondaryBoxedLcpSolver()
+    return {
+        "collision_detector": world.getCollisionDetector().getType(),
+        "lcp_solver": solver.getBoxedLcpSolver().getType(),
+        "secondary_lcp_solver": None if secondary is None else secondary.getType(),
+        "split_impulse": solver.isSplitImpulseEnabled(),
+        "deactivation": world.getDeactivationOptions().mEnabled,
+    }
