@@ -1,0 +1,260 @@
+"""The DART adapter against the exact reference: the issue's bars, the friction law, and the
+dartpy 6.20 behaviours the model relies on or works around.
+
+Every accuracy run is the real engine at dt = 1e-5 (the bars' step); each case is a few
+thousand to ~2.4e4 steps (a fraction of a second to a second each).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from compare.events import extract_events
+from engines.dart_adapter import BLOCK_SIZE, DartEngine, build_model
+from reference import Scenario, Trajectory
+from reference.solver import solve
+
+dart = pytest.importorskip("dartpy")
+
+DT = 1e-5
+ENGINE = DartEngine()
+#: The issue's stick-slip case (wiper m, k, mu_s, P).
+STICK_SLIP = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
+#: Continuous sticking: alpha (1 - Omega^2) = 0.43 < eta, inside eq. (8)'s region.
+CONTINUOUS_STICK = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
+#: Two reversals where the force needed to stick is 0.74 and 0.70 F_s, between eta = 0.5
+#: and 1: the paper's law slides on (eq. 15); "mu_s at every stop" would stick there.
+REVERSAL = Scenario.from_dimensionless(2.0, 0.5, 0.5)
+#: Relative speed under which a sample is at rest, as a fraction of A omega_b. DART's
+#: stick leaves the relative velocity exactly 0 (the plate's velocity is the commanded
+#: secant, the LCP holds the block to it); a slide sample is at least one step of
+#: friction deceleration away (measured >= 9e-4 of the scale).
+REST_FRACTION = 1e-9
+
+
+def _reference(scenario: Scenario, traj: Trajectory) -> Trajectory:
+    return solve(scenario, float(traj.t[-1])).sample(traj.t)
+
+
+def _error(scenario: Scenario, traj: Trajectory) -> float:
+    return float(np.max(np.abs(traj.x - _reference(scenario, traj).x)) / scenario.x_s)
+
+
+def _kinds(traj: Trajectory) -> list[str]:
+    """Event kinds of a run, from the harness's own event extraction."""
+    return [e.kind for e in extract_events(traj)]
+
+
+def _sliding(traj: Trajectory) -> np.ndarray:
+    s = traj.scenario
+    sliding = np.abs(traj.v - traj.v_b) > REST_FRACTION * s.amplitude * s.omega_b
+    sliding[0] = False  # the start repeats the first step's forces
+    return sliding
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[str, Trajectory]:
+    """The stick-slip case over two surface periods, per profile."""
+    return {
+        profile: ENGINE.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT, profile=profile)
+        for profile in ("tuned", "default")
+    }
+
+
+def test_stick_slip_accuracy(runs: dict[str, Trajectory]) -> None:
+    """Issue's bar 0.01 x_s; measured 1.32e-3 x_s (first order in dt: 1.9e-2 at 1e-4),
+    the same as pymunk's. The band is the measurement with 15 % headroom either way."""
+    err = _error(STICK_SLIP, runs["tuned"])
+    assert 1.1e-3 < err < 1.5e-3, f"max |x - x_ref| = {err:.3g} x_s"
+
+
+def test_stick_slip_events_kind_for_kind(runs: dict[str, Trajectory]) -> None:
+    sol = solve(STICK_SLIP, float(runs["tuned"].t[-1]))
+    assert _kinds(runs["tuned"]) == [e.kind for e in sol.events]
+
+
+@pytest.mark.parametrize("profile", ["tuned", "default"])
+def test_friction_and_normal_forces(runs: dict[str, Trajectory], profile: str) -> None:
+    """The block's generalized constraint forces: N = m g + P, F_k against the relative
+    velocity in every slide, within F_s in sticks. Measured exact to rounding (0 relative
+    deviation; one rigid contact, the PGS fallback converges on it); the tolerance 1e-12
+    leaves a few ulps."""
+    traj, s = runs[profile], STICK_SLIP
+    assert traj.normal is not None
+    np.testing.assert_allclose(traj.normal, s.normal_force, rtol=1e-12)
+    sliding = _sliding(traj)
+    np.testing.assert_allclose(
+        traj.friction[sliding], -np.sign(traj.v_rel[sliding]) * s.F_k, rtol=1e-12
+    )
+    assert np.all(np.abs(traj.friction) <= s.F_s * (1 + 1e-12))
+    assert np.all(traj.v_rel[~sliding] == 0.0)  # a DART stick is exact
+
+
+@pytest.mark.parametrize("profile", ["tuned", "default"])
+def test_stick_friction_is_the_predicted_force(runs: dict[str, Trajectory], profile: str) -> None:
+    """What the switch's predictive check relies on: in a stick step DART's friction is
+    exactly the force needed to stick, m (s - v*) / dt, with v* the velocity after the
+    spring force (explicit for the applied force, at the end position for the joint
+    spring). Measured 4e-16 (tuned) and 5e-14 F_s (default); bar 1e-12 F_s."""
+    traj, s = runs[profile], STICK_SLIP
+    m, k = s.mass, s.stiffness
+    x, v, plate = traj.x[:-1], traj.v[:-1], traj.v_b[1:]
+    if profile == "tuned":
+        v_star = v - DT * k * x / m
+    else:
+        v_star = (m * v - DT * k * x) / (m + DT * DT * k)
+    stuck = ~_sliding(traj)[1:]
+    needed = m * (plate - v_star) / DT
+    assert stuck.sum() > 100
+    assert np.max(np.abs(needed[stuck] - traj.friction[1:][stuck])) < 1e-12 * s.F_s
+
+
+def test_plate_is_prescribed_exactly(runs: dict[str, Trajectory]) -> None:
+    """The VELOCITY actuator with the secant command: measured 3.2e-18 x_s (rounding)."""
+    for traj in runs.values():
+        assert traj.meta["plate_tracking_error_xs"] < 1e-15
+
+
+def test_continuous_stick_creep() -> None:
+    """Issue's bar 1e-4 x_s over 20 surface periods (2.4e4 steps); measured exactly 0:
+    the commanded plate velocity and the rigid LCP contact hold the block to the plate."""
+    s = CONTINUOUS_STICK
+    for profile in ("tuned", "default"):
+        traj = ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile)
+        creep = np.max(np.abs(traj.x - traj.x_b)) / s.x_s
+        assert creep < 1e-14, f"{profile}: max |x - x_b| = {creep:.3g} x_s"
+
+
+def test_reversal_follows_the_papers_law() -> None:
+    """Where a slide ends with |f| between eta and 1 the block slides on (eq. 15): the
+    predictive check keeps the reference's events; measured 7.8e-4 x_s, bar 1e-3."""
+    s = REVERSAL
+    sol = solve(s, s.period_b + 10 * DT)
+    assert any(e.kind == "reversal" for e in sol.events)
+    traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
+    assert _kinds(traj) == [e.kind for e in sol.events]
+    err = _error(s, traj)
+    assert err < 1e-3, f"{err:.3g} x_s"
+
+
+def test_default_profile_is_measured_and_worse(runs: dict[str, Trajectory]) -> None:
+    """The default profile uses DART's joint spring, integrated implicitly (numerical
+    damping k dt / (2 m omega_n) = 3e-3): measured 2.39e-2 x_s against 1.32e-3 (18x).
+    The bar is the measurement with 15 % headroom and a factor 10 between the two."""
+    default, tuned = _error(STICK_SLIP, runs["default"]), _error(STICK_SLIP, runs["tuned"])
+    print(f"dart error [x_s]: default {default:.3g}, tuned {tuned:.3g}")
+    assert 2.0e-2 < default < 2.8e-2
+    assert default > 10 * tuned
+    assert (runs["default"].meta["spring"], runs["tuned"].meta["spring"]) == ("joint", "force")
+
+
+def test_joint_spring_damps_a_free_oscillation() -> None:
+    """Why the tuned profile applies the spring as a force: without friction, over two
+    natural periods DART's joint spring loses 3 % of the amplitude (measured 0.970), the
+    applied force none (measured 1.000005, the symplectic step's phase error)."""
+    s = STICK_SLIP
+    amplitudes = {}
+    for profile in ("default", "tuned"):
+        spec = ENGINE._validate(s, 1.0, DT, s.x_s, 0.0, "kinetic", profile, 1)
+        model = build_model(spec)
+        for aspect in model.aspects:
+            aspect.setFrictionCoeff(0.0)
+        steps = int(2 * s.period_n / DT)
+        x = np.empty(steps)
+        for i in range(steps):
+            model.plate_joint.setCommand(0, 0.0)
+            model.block_joint.setForce(1, -s.load)
+            if model.spring == "force":
+                model.block_joint.setForce(0, -s.stiffness * model.block_joint.getPosition(0))
+            model.world.step()
+            x[i] = model.block_joint.getPosition(0)
+        amplitudes[profile] = np.max(np.abs(x[-steps // 4 :])) / s.x_s
+    assert 0.96 < amplitudes["default"] < 0.98
+    assert abs(amplitudes["tuned"] - 1) < 1e-4
+
+
+def test_contact_takes_the_smaller_coefficient() -> None:
+    """DART combines the two shapes' coefficients with the minimum (ContactSurface.cpp):
+    a block at rest on the moving plate slides with 0.4 N whichever shape has 0.4 (the
+    other 0.5 or 2)."""
+    s = STICK_SLIP
+    spec = ENGINE._validate(s, 1.0, DT, None, 0.0, "kinetic", "tuned", 1)
+    for block_mu, plate_mu in ((0.4, 0.5), (0.5, 0.4), (0.4, 2.0)):
+        model = build_model(spec)
+        model.aspects[0].setFrictionCoeff(block_mu)
+        model.aspects[1].setFrictionCoeff(plate_mu)
+        for _ in range(10):
+            model.plate_joint.setCommand(0, float(s.plate_velocity(0.0)))
+            model.block_joint.setForce(1, -s.load)
+            model.world.step()
+            friction = model.block.getConstraintForces()[0]
+            assert friction == pytest.approx(0.4 * s.normal_force, rel=1e-12)
+
+
+def test_finding_translational_joint_2d_ignores_its_plane() -> None:
+    """dartpy 6.20: `setZXPlane` reports the new axes, but the joint still moves in x, y
+    (its Jacobian stays the XY plane's), so the model uses the XY plane with gravity
+    along -y. Should a release fix it, this test fails and the note can go."""
+    skeleton = dart.dynamics.Skeleton("probe")
+    joint, _ = skeleton.createTranslationalJoint2DAndBodyNodePair()
+    joint.setZXPlane()
+    np.testing.assert_array_equal(joint.getTranslationalAxis1(), [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(joint.getRelativeJacobian()[3:, 0], [1.0, 0.0, 0.0])
+
+
+def test_finding_dantzig_fails_without_the_pgs_fallback() -> None:
+    """dartpy 6.20: the default Dantzig LCP cannot solve this model (the 2-D block's
+    out-of-plane friction rows are empty); with the PGS fallback removed DART zeroes the
+    impulses and the block falls through the plate. The adapter keeps the fallback."""
+    s = STICK_SLIP
+    spec = ENGINE._validate(s, 1.0, DT, None, None, "kinetic", "default", 1)
+    model = build_model(spec)
+    model.world.getConstraintSolver().setSecondaryBoxedLcpSolver(None)
+    for _ in range(20):
+        model.plate_joint.setCommand(0, float(s.plate_velocity(0.0)))
+        model.block_joint.setForce(1, -s.load)
+        model.world.step()
+    assert model.block.getConstraintForces()[1] == 0.0
+    assert model.block_joint.getPosition(1) < BLOCK_SIZE / 2
+
+
+def test_modes_and_meta(runs: dict[str, Trajectory]) -> None:
+    """The constant modes keep one coefficient (no switches); the switch counts its own:
+    measured 3 over the stick-slip case's two periods (slip, stick, slip)."""
+    s = STICK_SLIP
+    for mode in ("kinetic", "static"):
+        traj = ENGINE.simulate(s, t_end=0.2 * s.period_b, dt=DT, friction=mode)
+        bound = s.F_k if mode == "kinetic" else s.F_s
+        assert np.all(np.abs(traj.friction) <= bound * (1 + 1e-12))
+        assert "coefficient_switches" not in traj.meta
+    traj = runs["tuned"]
+    assert traj.meta["coefficient_switches"] == 3
+    assert traj.meta["settings"]["secondary_lcp_solver"] == "PgsBoxedLcpSolver"
+
+
+def test_capabilities_are_honest() -> None:
+    caps = ENGINE.capabilities
+    assert not caps.native_static_kinetic
+    assert "native" not in caps.friction_modes
+    assert caps.normal_force
+    assert "emulated" in caps.notes
+    with pytest.raises(ValueError, match="friction must be one of"):
+        ENGINE.simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"dt": STICK_SLIP.period_n / 10}, "dt must be in"),
+        ({"t_end": 0.0}, "t_end must be"),
+        ({"t_end": -1.0}, "t_end must be"),
+        ({"friction": "coulomb"}, "friction must be one of"),
+        ({"profile": "fast"}, "profile must be one of"),
+        ({"record_every": 0}, "record_every must be"),
+    ],
+)
+def test_bad_input(kwargs: dict[str, object], match: str) -> None:
+    args: dict[str, object] = {"t_end": 1e-3, "dt": DT, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        ENGINE.simulate(STICK_SLIP, **args)  # type: ignore[arg-type]
