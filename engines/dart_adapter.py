@@ -7,9 +7,9 @@ The model, in SI units (x along the plate, y up, gravity (0, -g, 0), plate top a
   move it) and integrates its position with the commanded velocity. The command before
   every step is the secant (x_b(t + dt) - x_b(t)) / dt, so the plate lands on x_b at
   every step (measured tracking error max |x_plate - x_b| / x_s = 3e-18, rounding) and
-  still drags the block through contact friction. ``SERVO`` tracks to 2e-11 x_s and
-  ``ACCELERATION`` (the secant's difference as command) drifts by x_s; the plate's mass
-  does not enter (measured: 1 kg and 1 t give the same trajectory bit for bit);
+  still drags the block through contact friction. ``SERVO`` (a velocity motor
+  constraint) tracks to 2e-11 x_s, the same run otherwise; the plate's mass does not
+  enter (measured: 1 kg and 1 t give the same trajectory bit for bit);
 - the block is a skeleton on a `TranslationalJoint2D` in the XY plane (x and y
   translation, no rotation: the paper's block has one degree of freedom and must not
   tip), a box with collision resting on a box on the plate, pressed by gravity and the
@@ -44,14 +44,22 @@ Friction modes: ``"kinetic"`` and ``"static"`` keep one coefficient. ``"switch"`
 emulates the paper's law (eqs. 1, 15) by switching both shapes' coefficient before each
 step with a predictive check of the force needed to stick (see `_switch_rule`).
 
+Measured (tuned, switch, dt = 1e-5): 1.3e-3 x_s on the stick-slip case over two periods
+(1.9e-2 at dt = 1e-4), exactly 0 creep over 20 periods of continuous stick, the
+reference's events kind for kind (also the 126 stick phases of the wiper period);
+~8e4 steps/s through the adapter against ~1e5 for the bare loop (a shared machine: the
+figures vary by 2x between runs). The stepping loop talks to the `DegreeOfFreedom`
+handles: ~0.1 us a call against ~3 us for the same `Joint` methods.
+
 Found in dartpy 6.20 and worked around (both are modelling findings):
 
 - `TranslationalJoint2D.setZXPlane` (and ``setYZPlane``) report the new axes but the
   joint keeps moving in the XY plane (its relative Jacobian stays x, y); the model uses
   the XY plane with gravity along -y;
-- the default primary LCP solver (Dantzig) fails on every contact step of this model:
-  the 2-D block has no z DoF, so the contacts' z friction rows are empty and the LCP
-  matrix is singular (with a 3-DoF `TranslationalJoint` block it solves). A default
+- the default primary LCP solver (Dantzig) fails on this model's contacts (with the
+  fallback removed, no impulse is applied from the first step): the 2-D block has no z
+  DoF, so the contacts' z friction rows are empty and the LCP matrix is singular (with a
+  3-DoF `TranslationalJoint` block it solves). A default
   `World` then falls back silently to its secondary PGS solver, whose answer is exact
   here (friction at mu N to rounding, no creep); with the fallback removed the block
   falls through the plate. Both profiles keep this default (see `TUNED_SETTINGS`).
@@ -86,14 +94,15 @@ PLATE_MASS = 1.0
 #: - collision detector: FCL with primitive shapes (the default); DART's and ODE's
 #:   detectors give bit-identical runs, FCL with mesh shapes is 1.5x slower, Bullet lets
 #:   the block sink 1.5e-7 m and its normal force alternates between 0 and 2x (m g + P);
-#: - LCP solver: Dantzig, falling back to PGS (the default). Dantzig fails on every step
-#:   (see the module notes), so the default's numbers are PGS's. PGS as the only solver
+#: - LCP solver: Dantzig, falling back to PGS (the default). Dantzig fails here (see the
+#:   module notes), so the default's numbers are PGS's. PGS as the only solver
 #:   gives the same run at dt = 1e-5, 1.4x faster, but at dt = 1e-4 it reports failure
 #:   from the first step and DART zeroes the impulses (the block falls through the plate;
 #:   more iterations do not help); as the fallback its answer is taken. Dantzig alone
-#:   drops the block at once. A 3-DoF `TranslationalJoint` block lets Dantzig solve, but
-#:   the block sinks 4e-11 m, N varies by 5e-6 relative and the stick creeps 2e-8 x_s,
-#:   against exactly 0 with the 2-D block;
+#:   drops the block at once. A 3-DoF `TranslationalJoint` block lets Dantzig solve
+#:   (alone still 6e-2 x_s of error), but with the fallback the block sinks 4e-11 m, N
+#:   varies by 5e-6 relative and the stick creeps 2e-8 x_s, against exactly 0 and the
+#:   same 1.3e-3 x_s with the 2-D block;
 #: - split impulse, the matrix-free contact solver: bit-identical (nothing penetrates:
 #:   the block rests at y = h / 2 exactly);
 #: - deactivation (sleeping, on by default): bit-identical, also over a full surface
@@ -117,6 +126,8 @@ class DartModel:
     aspects: tuple[Any, Any]
     #: ``"force"`` (-k x applied before each step) or ``"joint"`` (DART's joint spring).
     spring: str
+    #: The `DegreeOfFreedom` handles the loop talks to: the plate's, the block's x and y.
+    dofs: tuple[Any, Any, Any]
 
 
 def _spring_model(spec: RunSpec) -> str:
@@ -174,7 +185,9 @@ def build_model(spec: RunSpec) -> DartModel:
 
     world.addSkeleton(plate)
     world.addSkeleton(block)
-    return DartModel(world, plate_joint, block, block_joint, (block_aspect, plate_aspect), spring)
+    dofs = (plate.getDof(0), block.getDof(0), block.getDof(1))
+    aspects = (block_aspect, plate_aspect)
+    return DartModel(world, plate_joint, block, block_joint, aspects, spring, dofs)
 
 
 def _unconstrained_velocity(spec: RunSpec, spring: str) -> Callable[[float, float], float]:
@@ -272,20 +285,20 @@ class DartEngine(Engine):
         """Steps per second of bare dartpy on this adapter's model, for the benchmark.
 
         The same model, start and plate drive as `simulate`, stepped by the loop a dartpy
-        user writes (plate command, load, spring force for the tuned profile,
-        `World.step`); nothing is read or recorded, no coefficient is switched.
+        user writes on the DoF handles (plate command, load, spring force for the tuned
+        profile, `World.step`); nothing is read or recorded, no coefficient is switched.
         """
         spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
         model = build_model(spec)
         commands = _plate_commands(scenario, dt, spec.steps)[: spec.steps]
-        plate, joint, step = model.plate_joint, model.block_joint, model.world.step
+        (plate, block_x, block_y), step = model.dofs, model.world.step
         load, k, applied = -scenario.load, scenario.stiffness, model.spring == "force"
         start = time.perf_counter()
         for command in commands:
-            plate.setCommand(0, command)
-            joint.setForce(1, load)
+            plate.setCommand(command)
+            block_y.setForce(load)
             if applied:
-                joint.setForce(0, -k * joint.getPosition(0))
+                block_x.setForce(-k * block_x.getPosition())
             step()
         return spec.steps / (time.perf_counter() - start)
 
@@ -297,33 +310,31 @@ class DartEngine(Engine):
         steps = n_rec * every
         commands = _plate_commands(s, dt, steps)
 
-        plate, joint, block = model.plate_joint, model.block_joint, model.block
+        (plate, block_x, block_y), block = model.dofs, model.block
         step, aspects = model.world.step, model.aspects
-        get_position, get_velocity = joint.getPosition, joint.getVelocity
-        set_command, set_force = plate.setCommand, joint.setForce
         load, k, applied = -s.load, s.stiffness, model.spring == "force"
         rule = _switch_rule(spec, model.spring) if spec.friction == "switch" else None
         mu, switches = spec.mu_start, 0
 
         out = np.empty((n_rec + 1, 6))  # x, v, x_plate, v_plate, friction, normal
-        x, v = spec.x0, spec.v0
-        out[0, :4] = x, v, plate.getPosition(0), plate.getVelocity(0)
+        out[0, :4] = spec.x0, spec.v0, plate.getPosition(), plate.getVelocity()
+        x = spec.x0
         for r in range(1, n_rec + 1):
             for i in range((r - 1) * every, r * every):
                 if rule is not None:
-                    mu_next = rule(x, v, commands[i], commands[i + 1])
+                    mu_next = rule(x, block_x.getVelocity(), commands[i], commands[i + 1])
                     if mu_next != mu:
                         for aspect in aspects:
                             aspect.setFrictionCoeff(mu_next)
                         mu, switches = mu_next, switches + 1
-                set_command(0, commands[i])
-                set_force(1, load)
+                plate.setCommand(commands[i])
+                block_y.setForce(load)
                 if applied:
-                    set_force(0, -k * x)
+                    block_x.setForce(-k * x)
                 step()
-                x, v = get_position(0), get_velocity(0)
-            f_x, f_y = block.getConstraintForces()
-            out[r] = x, v, plate.getPosition(0), plate.getVelocity(0), f_x, f_y
+                x = block_x.getPosition()
+            f_x, f_y = block.getConstraintForces().tolist()
+            out[r] = x, block_x.getVelocity(), plate.getPosition(), plate.getVelocity(), f_x, f_y
         # The start has no step yet: it repeats the forces of the first recorded step.
         out[0, 4:] = out[1, 4:]
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from compare.events import extract_events
+from compare.events import extract_events, segment
 from engines.dart_adapter import BLOCK_SIZE, DartEngine, build_model
-from reference import Scenario, Trajectory
+from reference import STICK, Scenario, Trajectory
 from reference.solver import solve
 
 dart = pytest.importorskip("dartpy")
@@ -124,6 +124,19 @@ def test_continuous_stick_creep() -> None:
         traj = ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile)
         creep = np.max(np.abs(traj.x - traj.x_b)) / s.x_s
         assert creep < 1e-14, f"{profile}: max |x - x_b| = {creep:.3g} x_s"
+
+
+@pytest.mark.slow
+def test_wiper_stick_phases() -> None:
+    """Section 5's wiper over one surface period (1.4e5 steps, ~2 s): every one of the
+    reference's 126 stick phases and its events kind for kind; measured 7.5e-3 x_s, bar
+    8.5e-3."""
+    s = Scenario.wiper()
+    traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
+    sol = solve(s, float(traj.t[-1]))
+    assert len(segment(traj).runs(STICK)) == sum(p.kind == "stick" for p in sol.phases)
+    assert _kinds(traj) == [e.kind for e in sol.events]
+    assert _error(s, traj) < 8.5e-3
 
 
 def test_reversal_follows_the_papers_law() -> None:
