@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
 from .bullet_adapter import BulletEngine
+from .dart_adapter import DartEngine
 from .mujoco_adapter import MujocoContact, MujocoJoint
 from .pymunk_adapter import PymunkEngine
 
@@ -15,6 +16,7 @@ REGISTRY["mujoco-joint"] = MujocoJoint()
 REGISTRY["mujoco-contact"] = MujocoContact()
 REGISTRY["pymunk"] = PymunkEngine()
 REGISTRY["pybullet"] = BulletEngine()
+REGISTRY["dart"] = DartEngine()
 
 
 def get(name: str) -> Engine:
