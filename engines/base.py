@@ -18,7 +18,14 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-__all__ = ["FRICTION_MODES", "PROFILES", "Capabilities", "Engine", "RunSpec"]
+__all__ = [
+    "FRICTION_MODES",
+    "PROFILES",
+    "Capabilities",
+    "Engine",
+    "PaperLawSwitch",
+    "RunSpec",
+]
 
 #: Friction modes: one coefficient (kinetic or static), the emulated switch of the paper's
 #: law (eq. 1, 15), or the engine's own static/kinetic model.
@@ -77,6 +84,40 @@ class RunSpec:
         """The single coefficient a constant-friction mode uses (or the switch starts with)."""
         s = self.scenario
         return s.mu_k if self.friction == "kinetic" else s.mu_s
+
+
+class PaperLawSwitch:
+    """The paper's friction law (eqs. 1, 15) as a switch of an engine's one coefficient.
+
+    Before each step the adapter predicts, from what its engine will do in the step, two
+    friction forces: ``need``, the one that keeps the block on the plate through this
+    step (the engine's solver sticks iff |need| <= mu N), and ``hold``, the one needed to
+    hold a stick that begins at the end of this step (eq. 15's m x_b'' + k x).
+
+    - Stuck (mu_s): |need| > F_s starts a slip in this step, with mu_k at once.
+    - Sliding (mu_k): |need| <= F_k means the engine ends this step at relative rest; the
+      stick is granted (mu_s from the next step) only if |hold| <= F_k, else the block
+      slides on reversed (a reversal) and mu_k stays.
+
+    From relative rest at t = 0 the static bound applies from the first instant.
+    """
+
+    __slots__ = ("F_k", "F_s", "mu_k", "mu_s", "stuck")
+
+    def __init__(self, spec: RunSpec) -> None:
+        sc = spec.scenario
+        self.mu_s, self.mu_k, self.F_s, self.F_k = sc.mu_s, sc.mu_k, sc.F_s, sc.F_k
+        self.stuck = spec.v0 == float(sc.plate_velocity(0.0))
+
+    def coefficient(self, need: float, hold: float) -> float:
+        """The coefficient for the coming step, given its ``need`` and ``hold`` forces [N]."""
+        if self.stuck:
+            if abs(need) <= self.F_s:
+                return self.mu_s
+            self.stuck = False  # slip begins in this step
+        elif abs(need) <= self.F_k and abs(hold) <= self.F_k:
+            self.stuck = True  # the engine stops the block in this step; hold it from the next
+        return self.mu_k
 
 
 class Engine(ABC):

@@ -60,7 +60,7 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
 
 __all__ = [
     "CONTACT_SLOP",
@@ -216,19 +216,12 @@ def build_model(spec: RunSpec) -> BulletModel:
 def _switch_rule(spec: RunSpec) -> Callable[[float, float, float, float], float]:
     """The rule that picks the block's coefficient before each step (mode ``"switch"``).
 
-    The paper's law (eq. 1): while the block sticks, the bound is F_s; a stick may begin
-    where a slide ends only if the force needed to stick is within F_k (eq. 15);
-    otherwise the block slides on, reversed.
-
-    The decision uses what Bullet will do in the step: the spring force is explicit (at
-    the position p before the step), the normal force is N (measured constant) and the
-    plate's new velocity is its motor target s, so the friction force that keeps the block
-    on the plate through the step is F_need = m (s - v) / dt + k p. The solver sticks iff
-    |F_need| <= mu N. In a stick, |F_need| > F_s starts a slip in this step, with mu_k at
-    once. In a slide (mu_k), a step that the solver ends stuck is where the relative
-    velocity reaches 0; the stick is granted (mu_s from the next step) only if the force
-    needed to hold it, F_hold = k p + m (s - s_prev) / dt (eq. 15's m x'' + k x), is
-    within F_k -- else it is a reversal and mu_k stays.
+    The decision is `PaperLawSwitch`'s, on what Bullet will do in the step: the spring
+    force is explicit (at the position p before the step), the normal force is N
+    (measured constant) and the plate's new velocity is its motor target s, so the
+    friction force that keeps the block on the plate through the step is
+    F_need = m (s - v) / dt + k p, and the one that holds a stick from the end of the step
+    is F_hold = k p + m (s - s_prev) / dt.
 
     Returns
     -------
@@ -238,20 +231,11 @@ def _switch_rule(spec: RunSpec) -> Callable[[float, float, float, float], float]
     """
     sc = spec.scenario
     m_dt, k = sc.mass / spec.dt, sc.stiffness
-    mu_s, mu_k, F_s, F_k = sc.mu_s, sc.mu_k, sc.F_s, sc.F_k
-    # Relative rest at the start: the static bound applies from the first instant.
-    stuck = spec.v0 == float(sc.plate_velocity(0.0))
+    law = PaperLawSwitch(spec)
 
     def predictive(p: float, v: float, s: float, s_prev: float) -> float:
-        nonlocal stuck
         kp = k * p
-        if stuck:
-            if abs(m_dt * (s - v) + kp) <= F_s:
-                return mu_s
-            stuck = False  # slip begins in this step
-        elif abs(m_dt * (s - v) + kp) <= F_k and abs(kp + m_dt * (s - s_prev)) <= F_k:
-            stuck = True  # the solver stops the block in this step; hold it from the next
-        return mu_k
+        return law.coefficient(m_dt * (s - v) + kp, kp + m_dt * (s - s_prev))
 
     return predictive
 

@@ -76,7 +76,7 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
 
 __all__ = ["TUNED_SETTINGS", "DartEngine", "DartModel", "build_model"]
 
@@ -209,19 +209,12 @@ def _unconstrained_velocity(spec: RunSpec, spring: str) -> Callable[[float, floa
 def _switch_rule(spec: RunSpec, spring: str) -> Callable[[float, float, float, float], float]:
     """The rule that picks the coefficient before each step (mode ``"switch"``).
 
-    The paper's law (eq. 1): while the block sticks, the bound is F_s; a stick may begin
-    where a slide ends only if the force needed to stick is within F_k (eq. 15);
-    otherwise the block slides on, reversed.
-
-    The decision uses what DART will do in the step: the spring and load are known
-    forces and the plate velocity s is commanded, so the friction that keeps the block on
-    the plate through the step is exactly F_need = m (s - v*) / dt (see
-    `_unconstrained_velocity`). The LCP sticks iff |F_need| <= mu N. In a stick,
-    |F_need| > F_s starts a slip in this step, with mu_k at once. In a slide (mu_k), a
-    step with |F_need| <= F_k is the one that ends at relative rest; the stick is granted
-    (mu_s from the next step) only if the force needed to hold it through the next step,
-    from the position x + s dt and velocity s it ends with, is within F_k (eq. 15's
-    m x_b'' + k x, discretised) -- else it is a reversal and mu_k stays.
+    The decision is `PaperLawSwitch`'s, on what DART will do in the step: the spring and
+    load are known forces and the plate velocity s is commanded, so the friction that
+    keeps the block on the plate through the step is exactly F_need = m (s - v*) / dt (see
+    `_unconstrained_velocity`), and the one that holds a stick through the next step, from
+    the position x + s dt and velocity s this step ends with, is
+    F_hold = m (s_next - v*(x + s dt, s)) / dt (eq. 15's m x_b'' + k x, discretised).
 
     Returns
     -------
@@ -229,23 +222,12 @@ def _switch_rule(spec: RunSpec, spring: str) -> Callable[[float, float, float, f
         ``rule(x, v, s, s_next) -> mu``: the block's position and velocity before the
         step, the plate velocity of this step and of the next one.
     """
-    sc = spec.scenario
-    m_dt, dt = sc.mass / spec.dt, spec.dt
-    mu_s, mu_k, F_s, F_k = sc.mu_s, sc.mu_k, sc.F_s, sc.F_k
+    m_dt, dt = spec.scenario.mass / spec.dt, spec.dt
     v_star = _unconstrained_velocity(spec, spring)
-    # Relative rest at the start: the static bound applies from the first instant.
-    stuck = spec.v0 == float(sc.plate_velocity(0.0))
+    law = PaperLawSwitch(spec)
 
     def rule(x: float, v: float, s: float, s_next: float) -> float:
-        nonlocal stuck
-        if stuck:
-            if abs(m_dt * (s - v_star(x, v))) <= F_s:
-                return mu_s
-            stuck = False  # slip begins in this step
-        elif abs(m_dt * (s - v_star(x, v))) <= F_k:
-            # The LCP stops the block in this step; hold it from the next if eq. 15 allows.
-            stuck = abs(m_dt * (s_next - v_star(x + s * dt, s))) <= F_k
-        return mu_k
+        return law.coefficient(m_dt * (s - v_star(x, v)), m_dt * (s_next - v_star(x + s * dt, s)))
 
     return rule
 

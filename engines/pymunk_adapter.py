@@ -42,7 +42,7 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
 
 __all__ = ["SWITCH_CHECKS", "TUNED_SETTINGS", "PymunkEngine", "PymunkModel", "build_model"]
 
@@ -128,20 +128,12 @@ def build_model(spec: RunSpec) -> PymunkModel:
 def _switch_rule(spec: RunSpec, check: str) -> Callable[[float, float, float, float], float]:
     """The rule that picks the block's coefficient before each step (mode ``"switch"``).
 
-    The paper's law (eq. 1): while the block sticks, the bound is F_s; a stick may begin
-    where a slide ends only if the force needed to stick is within F_k (eq. 15);
-    otherwise the block slides on, reversed.
-
-    With ``check="predictive"`` the decision uses what Chipmunk will do in the step:
-    the spring impulse is explicit and the plate velocity known, so the friction force
-    that keeps the block on the plate through the step is exactly
+    With ``check="predictive"`` the decision is `PaperLawSwitch`'s, on what Chipmunk will
+    do in the step: the spring impulse is explicit and the plate velocity known, so the
+    friction force that keeps the block on the plate through the step is exactly
     F_need = m (s - v) / dt + k q (q = p + v dt, where the step's forces act; s the
-    plate's step velocity). The solver sticks iff |F_need| <= mu N. In a stick,
-    |F_need| > F_s starts a slip in this step, with mu_k at once. In a slide (mu_k), a
-    step that the solver ends stuck is where the relative velocity reaches 0; the stick
-    is granted (mu_s from the next step) only if the force needed to hold it,
-    F_hold = k q + m (s - s_prev) / dt (eq. 15's m x'' + k x), is within F_k -- else it
-    is a reversal and mu_k stays.
+    plate's step velocity), and the one that holds a stick from the end of the step is
+    F_hold = k q + m (s - s_prev) / dt.
 
     With ``check="velocity"`` the block counts as stuck after any step that ends at
     relative rest, and the new coefficient applies from the next step.
@@ -154,21 +146,13 @@ def _switch_rule(spec: RunSpec, check: str) -> Callable[[float, float, float, fl
     """
     sc = spec.scenario
     m_dt, k, dt = sc.mass / spec.dt, sc.stiffness, spec.dt
-    mu_s, mu_k, F_s, F_k = sc.mu_s, sc.mu_k, sc.F_s, sc.F_k
+    mu_s, mu_k = sc.mu_s, sc.mu_k
     v_tol = VELOCITY_TEST_TOLERANCE * max(sc.amplitude * sc.omega_b, sc.x_s * sc.omega_n)
-    # Relative rest at the start: the static bound applies from the first instant.
-    stuck = spec.v0 == float(sc.plate_velocity(0.0))
+    law = PaperLawSwitch(spec)
 
     def predictive(p: float, v: float, s: float, s_prev: float) -> float:
-        nonlocal stuck
         kq = k * (p + v * dt)
-        if stuck:
-            if abs(m_dt * (s - v) + kq) <= F_s:
-                return mu_s
-            stuck = False  # slip begins in this step
-        elif abs(m_dt * (s - v) + kq) <= F_k and abs(kq + m_dt * (s - s_prev)) <= F_k:
-            stuck = True  # the solver stops the block in this step; hold it from the next
-        return mu_k
+        return law.coefficient(m_dt * (s - v) + kq, kq + m_dt * (s - s_prev))
 
     def velocity(p: float, v: float, s: float, s_prev: float) -> float:
         return mu_s if abs(v - s_prev) <= v_tol else mu_k
