@@ -487,3 +487,13 @@ def bench_engines_cmd() -> None:
     from . import bench_engines
 
     bench_engines.main()
+
+
+@bench_app.command("atlas")
+def bench_atlas_cmd(
+    cells: Annotated[int, typer.Option("--cells", help="Cells per axis.", min=2)] = 200,
+) -> None:
+    """Time the reference atlas (cells x cells, 50 periods) on the default LocalCluster."""
+    from . import bench_atlas
+
+    bench_atlas.main(cells)

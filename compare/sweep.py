@@ -395,6 +395,10 @@ class dask_client:
             threads_per_worker=1,
             processes=True,
             dashboard_address=None,
+            # no dashboard, and its HTTP server (health checks) on a free loopback port
+            # instead of 8787, which another cluster may hold
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            host="127.0.0.1",
             silence_logs=logging.ERROR,
         )
         self.client = Client(self.cluster)
