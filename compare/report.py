@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure as MplFigure
 
+from engines import REGISTRY
 from reference import Scenario, Solution, Trajectory, solve
 from reference.maps import REGION_NAMES, f0, g0, region
 
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ERROR_METRIC",
     "Figure",
+    "engine_capabilities",
     "error_vs_dt_figure",
     "paper_figures",
     "ranking",
@@ -333,6 +335,29 @@ def ranking(results: pd.DataFrame) -> pd.DataFrame:
     )
 
 
+def engine_capabilities(results: pd.DataFrame) -> pd.DataFrame:
+    """What each engine variant of ``results`` can represent, from its `Capabilities`:
+    engine package and version, native mu_s != mu_k, friction modes, normal force, and
+    the notes on what it cannot model faithfully (or emulates)."""
+    if results.empty:
+        return pd.DataFrame()
+    rows = []
+    for variant in sorted(results["variant"].unique()):
+        engine = REGISTRY[variant]
+        caps = engine.capabilities
+        rows.append(
+            {
+                "variant": variant,
+                "engine": f"{engine.distribution} {engine.version}",
+                "native mu_s != mu_k": "yes" if caps.native_static_kinetic else "no",
+                "friction modes": ", ".join(caps.friction_modes),
+                "normal force": "yes" if caps.normal_force else "no",
+                "notes": caps.notes,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
 # --- the page ------------------------------------------------------------------------------
 
 STYLE = """
@@ -384,6 +409,8 @@ def write_report(
         f"</code>. {len(results)} engine runs.</p>",
         "<h2>Engine ranking</h2>",
         _table_html(ranking(results)),
+        "<h2>Engines: what each can represent</h2>",
+        _table_html(engine_capabilities(results)),
         "<h2>The paper's figures, from the exact reference</h2>",
         *(_figure_html(f) for f in paper_figures()),
         "<h2>Scenarios</h2>",

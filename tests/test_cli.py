@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import os
 import signal
 import subprocess
@@ -91,6 +92,11 @@ def test_suite_writes_report_and_recordings(finished: tuple[Path, str]) -> None:
         assert title in page
     assert "stick-slip: error vs dt" in page and "locking: engines on the reference" in page
     assert "<script" not in page and 'src="http' not in page  # self-contained
+    # what each engine can represent, from its Capabilities (emulations named as such)
+    assert "Engines: what each can represent" in page
+    for name in ENGINES:
+        notes = REGISTRY[name].capabilities.notes
+        assert html.escape(notes.split("'")[0]) in page  # up to the first quote (escaped)
     for name in ("stick-slip", "locking"):
         assert (out / f"{name}.rrd").stat().st_size > 0
     assert "ranked" in stdout and all(e in stdout for e in ENGINES)
