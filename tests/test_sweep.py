@@ -3,6 +3,7 @@ processes on loopback, a killed sweep resumed, failures as rows, and the CLI aro
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -143,6 +144,34 @@ def test_killed_sweep_resumes_to_the_same_table(tmp_path):
     assert sum(map(sum, (row.values() for row in engine["confusion"].values()))) == 18
     for name in ("atlas-reference.png", "atlas-pymunk_switch_tuned_1e-05.png", "agreement.png"):
         assert imread(out / name).ndim == 3
+
+
+def test_ctrl_c_stops_the_sweep_and_says_how_to_resume(tmp_path):
+    """SIGINT (Ctrl-C) mid-sweep: exit status 130, the finished tasks stay on disk, and the
+    message says how to continue; no traceback."""
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen(
+        _cli(*ENGINE_ARGS, "--out", str(out)),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    engine_dir = out / CELLS_DIR / "source=pymunk_switch_tuned_1e-05"
+    deadline = time.monotonic() + 120
+    while not list(engine_dir.glob("*.parquet")) and time.monotonic() < deadline:
+        assert proc.poll() is None, "the sweep ended before it could be interrupted"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):  # whatever is left of the cluster
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130
+    assert "interrupted" in stderr and "rerun with --resume" in stderr
+    assert "Traceback" not in stderr
+    assert list(engine_dir.glob("*.parquet"))
 
 
 def test_a_task_that_raises_becomes_failed_rows():
