@@ -121,11 +121,11 @@ class Sweep:
             )
             for i, o in enumerate(self.omega.values())
         ]
-        for config in self.engines:
-            tasks += [
-                Task(config.source, f"cell-{i:04d}-{j:04d}", [(i, j, o, a)], config)
-                for i, j, o, a in self.cells()
-            ]
+        tasks += [
+            Task(config.source, f"cell-{i:04d}-{j:04d}", [(i, j, o, a)], config)
+            for i, j, o, a in self.cells()
+            for config in self.engines
+        ]
         return tasks
 
     def to_json(self) -> dict[str, Any]:
@@ -134,19 +134,6 @@ class Sweep:
         data["engines"] = [asdict(c) for c in self.engines]
         data["states"] = list(self.states)
         return data
-
-    @classmethod
-    def from_json(cls, data: dict[str, Any]) -> Sweep:
-        """The sweep ``to_json`` described."""
-        return cls(
-            eta=data["eta"],
-            omega=Axis(**data["omega"]),
-            alpha=Axis(**data["alpha"]),
-            engines=tuple(EngineConfig(**c) for c in data["engines"]),
-            periods=data["periods"],
-            states=tuple(data["states"]),
-            max_multiple=data["max_multiple"],
-        )
 
 
 @dataclass(frozen=True)
