@@ -65,7 +65,6 @@ from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
 __all__ = [
     "CONTACT_SLOP",
     "TUNED_BODY_SETTINGS",
-    "TUNED_ENGINE_SETTINGS",
     "BulletEngine",
     "BulletModel",
     "build_model",
@@ -96,16 +95,15 @@ CONTACT_SLOP = 1e-5
 #: dominates and the drag happens to cancel a little of it (1.22e-3 against 1.32e-3 x_s).
 TUNED_BODY_SETTINGS: dict[str, float] = {"linearDamping": 0.0, "angularDamping": 0.0}
 
-#: Engine parameters of the ``"tuned"`` profile (`setPhysicsEngineParameter`), on top of
-#: ``fixedTimeStep = dt`` which both profiles set. Measured on the stick-slip case (dt 1e-5
-#: and 1e-4) and the reversal case (dt 1e-5), every one of these gives the defaults'
-#: trajectories to 1e-6 relative or better, so the defaults are kept (none is set):
+#: Engine parameters (`setPhysicsEngineParameter`): both profiles set only
+#: ``fixedTimeStep = dt``. Measured on the stick-slip case (dt 1e-5 and 1e-4) and the
+#: reversal case (dt 1e-5), every one of these gives the defaults' trajectories to 1e-6
+#: relative or better, so the defaults are kept:
 #: numSolverIterations 1, 10, 50 (default), 100; solverResidualThreshold 0 (default 1e-7);
 #: enableConeFriction 0 and 1; frictionERP 0 (default 0.2); contactERP and erp 0;
 #: warmStartingFactor 0 and 1 (default 0.1); contactSlop 0 (block started at z = 0).
 #: One resting contact of constant normal force against a motor-held plate is solved
 #: exactly in the first solver sweep; restitution is 0 by default.
-TUNED_ENGINE_SETTINGS: dict[str, float] = {}
 
 
 @dataclass
@@ -176,8 +174,6 @@ def build_model(spec: RunSpec) -> BulletModel:
     kw = {"physicsClientId": client}
     p.setGravity(0.0, 0.0, -s.gravity, **kw)
     p.setPhysicsEngineParameter(fixedTimeStep=spec.dt, **kw)
-    if spec.profile == "tuned" and TUNED_ENGINE_SETTINGS:
-        p.setPhysicsEngineParameter(**TUNED_ENGINE_SETTINGS, **kw)
 
     # Long enough that the block stays over the plate however far the plate moves.
     half_x = 2.0 * (s.amplitude + 20.0 * s.x_s) + 4.0 * BLOCK_HALF
@@ -377,7 +373,7 @@ class BulletEngine(Engine):
         meta["contact_points_min"] = int(points_min)
         meta["settings"] = dict(p.getPhysicsEngineParameters(physicsClientId=cid))
         if spec.profile == "tuned":
-            meta["settings"].update(TUNED_ENGINE_SETTINGS, **TUNED_BODY_SETTINGS)
+            meta["settings"].update(TUNED_BODY_SETTINGS)
         if rule is not None:
             meta["coefficient_switches"] = switches
         return Trajectory(
