@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
+from .drake_adapter import DrakeContinuous, DrakeDiscrete
 from .mujoco_adapter import MujocoContact, MujocoJoint
 from .pymunk_adapter import PymunkEngine
 
@@ -13,6 +14,8 @@ REGISTRY: dict[str, Engine] = {}
 REGISTRY["mujoco-joint"] = MujocoJoint()
 REGISTRY["mujoco-contact"] = MujocoContact()
 REGISTRY["pymunk"] = PymunkEngine()
+REGISTRY["drake-continuous"] = DrakeContinuous()
+REGISTRY["drake-discrete"] = DrakeDiscrete()
 
 
 def get(name: str) -> Engine:

@@ -1,0 +1,550 @@
+"""Drake adapters: the wiper block on an actuated plate, point contact, two time models.
+
+The model (SI units, x along the plate, z up, plate top at z = 0), one `MultibodyPlant`:
+
+- the plate is a heavy body (`PLATE_MASS_RATIO` block masses) on a prismatic-x joint from
+  the world, driven by a joint actuator: a PD servo on x_b(t), x_b'(t) plus the
+  feedforward M x_b''(t). All three come from Drake's `Sine` source (exact derivatives),
+  the servo is Drake's `PidController` (no integral term): the whole drive is C++ systems;
+- the block (mass m, a sphere of radius `SPHERE_RADIUS`) sits on a massless carriage:
+  a prismatic-x joint from the world carries the spring (`PrismaticSpring`, stiffness k,
+  rest at x = 0: the spring acts on the block's absolute position), a prismatic-z joint
+  on the carriage gives the block its normal freedom, and an actuator on it applies the
+  load P downwards (gravity adds m g). The block cannot rotate;
+- contact is Drake's compliant point contact (`ContactModel.kPoint`, hydroelastic off)
+  between the sphere and a plate box; the block starts at the penetration where the
+  contact carries N = m g + P at rest, so nothing rings at t = 0.
+
+Two variants:
+
+- ``drake-continuous``: ``time_step = 0``. Contact forces are a function of the state
+  (Hunt-Crossley normal force, a regularised Stribeck friction) integrated by Drake's
+  error-controlled integrators. Drake's Stribeck curve is mu(s) = mu_s step5(s) for the
+  slip speed s = |v_rel| / v_s below the stiction tolerance v_s, a smooth descent from
+  mu_s to mu_k for 1 <= s <= 3 and mu_k beyond (step5 is the quintic smoothstep; the
+  stick law was measured to follow it, see `test_drake_adapter.py`). So mu_s != mu_k is
+  native (``"native"``), but a "stick" is a creep at the slip speed that carries the
+  needed friction: |v_rel| = v_s step5^-1(|f| / F_s), up to v_s.
+- ``drake-discrete``: ``time_step = dt``. Friction is a velocity-level constraint in the
+  discrete contact solver; Drake's discrete models use the dynamic coefficient only, so
+  mu_s != mu_k cannot be represented (``"static"`` sets the dynamic coefficient to mu_s).
+
+Samples are taken every dt (``Simulator.AdvanceTo(k dt)`` for every k, whatever
+``record_every`` is, so a thinned run is the same run). The friction and normal force are
+the tangential and normal components of the point-pair contact force on the block from
+the plant's contact results (in discrete mode: those of the step that ended at the
+sample; the sample at t = 0 reports the rest load and no friction).
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reference import Scenario, Trajectory
+
+from .base import Capabilities, Engine, RunSpec
+
+__all__ = [
+    "CONTINUOUS_TUNED",
+    "DISCRETE_TUNED",
+    "ContinuousSettings",
+    "DiscreteSettings",
+    "DrakeContinuous",
+    "DrakeDiscrete",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Plate mass over block mass: the block's reaction (<= F_s = 0.42 N) barely moves it.
+PLATE_MASS_RATIO = 1e4
+#: Plate servo bandwidth times dt (critically damped PD). The feedforward carries the
+#: motion; the servo only corrects the reaction and the integration error. 0.2 keeps the
+#: explicit discrete update stable (semi-implicit Euler: up to ~1); measured tracking
+#: max|x_plate - x_b| ~1e-7 x_s (continuous, RK3) on the stick-slip case at dt = 1e-5.
+PLATE_BANDWIDTH_DT = 0.2
+#: Block sphere radius and plate box half sizes [m]. Point contact between a sphere and a
+#: box: one contact point under the sphere's centre, the normal along z; with the block's
+#: rotation locked the sizes do not enter the dynamics.
+SPHERE_RADIUS = 5e-3
+PLATE_HALF_Y_Z = (0.05, 0.05)
+#: Penetration [m] at which the rest load is probed (continuous contact force is linear in
+#: the penetration at rest, so one probe gives the rest penetration exactly).
+PROBE_DEPTH = 1e-6
+#: Drake's default Stribeck stiction tolerance [m/s] (`MultibodyPlantConfig`), for the record.
+_DEFAULT_STICTION_TOLERANCE = 1e-4
+
+
+@dataclass(frozen=True)
+class ContinuousSettings:
+    """Settings of a ``drake-continuous`` profile (None: Drake's default).
+
+    Attributes
+    ----------
+    stiction_tolerance : float or None
+        Stribeck stiction tolerance v_s [m/s] (`MultibodyPlant.set_stiction_tolerance`).
+    integrator : str or None
+        Integration scheme (`ResetIntegratorFromFlags` name).
+    accuracy : float or None
+        Target accuracy of the error-controlled integrator.
+    """
+
+    stiction_tolerance: float | None = None
+    integrator: str | None = None
+    accuracy: float | None = None
+
+
+@dataclass(frozen=True)
+class DiscreteSettings:
+    """Settings of a ``drake-discrete`` profile (None: Drake's default).
+
+    Attributes
+    ----------
+    approximation : str or None
+        Name of a `DiscreteContactApproximation` member (``"kTamsi"``, ``"kSap"``,
+        ``"kSimilar"``, ``"kLagged"``).
+    stiction_tolerance : float or None
+        Friction regularisation velocity [m/s] of the solver (TAMSI, Lagged).
+    point_stiffness : float or None
+        ``point_contact_stiffness`` of each geometry [N/m] (the pair's is half of it).
+    dissipation : float or None
+        ``hunt_crossley_dissipation`` of each geometry [s/m].
+    """
+
+    approximation: str | None = None
+    stiction_tolerance: float | None = None
+    point_stiffness: float | None = None
+    dissipation: float | None = None
+
+
+#: ``drake-continuous`` ``"tuned"`` profile; measured on the stick-slip case (2 periods,
+#: dt = 1e-5, max|x - x_ref| / x_s, this machine):
+#:
+#: - v_s sets the error floor: 3.0e-3 at the default 1e-4 m/s (RK3 at 1e-6 .. 1e-7,
+#:   Radau3 at 1e-8 agree), 7.4e-4 at 1e-5 m/s. The slip onset is late because the
+#:   Stribeck peak mu_s sits at |v_rel| = v_s; the error shrinks about as sqrt(v_s).
+#: - Smaller v_s makes the stick stiff (friction slope up to 1.9 F_s / v_s): RK3 needs
+#:   ~220 k steps for 38 ms at v_s = 1e-5 (~600 s per simulated second); at 1e-6 it did not
+#:   finish in 60 s. So v_s = 1e-5 is the cheapest setting below 1e-3 x_s.
+#: - Accuracy at v_s = 1e-5: RK3 1e-6 loses the stick (3.9e-2), 1e-7 converged (7.4e-4;
+#:   1e-8 7.5e-4). Implicit Euler 1e-6: 1.7e-2 in 17 k steps; Radau3 at 1e-6 did not
+#:   finish in 3 min (Newton on the stiff stick). Explicit RK3 at 1e-7 is kept.
+CONTINUOUS_TUNED = ContinuousSettings(
+    stiction_tolerance=1e-5, integrator="runge_kutta3", accuracy=1e-7
+)
+#: ``drake-discrete`` ``"tuned"`` profile; measured on the stick-slip case (2 periods,
+#: dt = 1e-5, max|x - x_ref| / x_s against the reference with mu_s = mu_k, modes
+#: ``"kinetic"`` / ``"static"``):
+#:
+#: - approximation (Drake's default is kLagged, SAP solver): kLagged 1.7e-3 / 1.2e-3,
+#:   kTamsi 1.7e-3 / 2.4e-4 at 2.5x the speed; kSap 8.6e-2 / 1.8e-1 and kSimilar
+#:   4.6e-2 / 1.0e-1 kick the block off the plate at every slip (normal force up to 110 N
+#:   against N = 0.70 N). TAMSI is kept.
+#: - stiction tolerance (TAMSI regularises friction below it): 1e-4 (default) 1.7e-3 /
+#:   2.4e-4, 1e-5 1.4e-3 / 1.7e-4, 1e-6 1.4e-3 / 1.7e-4: 1e-6 is kept.
+#: - point contact stiffness 1e6 .. 1e8 N/m and dissipation 10 s/m: no change (to 3
+#:   digits): the normal force stays N (no normal motion couples in), so the default
+#:   contact properties stay.
+DISCRETE_TUNED = DiscreteSettings(approximation="kTamsi", stiction_tolerance=1e-6)
+#: Steps of the rest settle of the discrete variant (the rest penetration is reached to
+#: ~1e-8 relative within 1 ms of default contact dynamics: 100 steps at dt = 1e-5).
+SETTLE_STEPS = 400
+
+
+@dataclass
+class _Model:
+    """The built diagram and the plant handles a run reads and sets."""
+
+    diagram: Any
+    plant: Any
+    plate_joint: Any
+    x_joint: Any
+    z_joint: Any
+    block_index: Any
+
+
+def _vec(*values: float) -> Any:
+    """A float vector for pydrake (typed Any: the stubs' array annotations are stricter than
+    numpy's own types)."""
+    return np.array(values, dtype=np.float64)
+
+
+def _friction(scenario: Scenario, mode: str) -> tuple[float, float]:
+    """(static, dynamic) coefficients Drake gets for a friction mode."""
+    if mode == "native":
+        return scenario.mu_s, scenario.mu_k
+    mu = scenario.mu_k if mode == "kinetic" else scenario.mu_s
+    return mu, mu
+
+
+def _build(
+    scenario: Scenario,
+    *,
+    time_step: float,
+    dt: float,
+    friction: tuple[float, float],
+    stiction_tolerance: float | None = None,
+    approximation: str | None = None,
+    point_stiffness: float | None = None,
+    dissipation: float | None = None,
+) -> _Model:
+    """The plant, plate drive and load of ``scenario`` in one diagram."""
+    from pydrake.geometry import AddContactMaterial, Box, ProximityProperties, Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import (
+        AddMultibodyPlantSceneGraph,
+        ContactModel,
+        CoulombFriction,
+        DiscreteContactApproximation,
+    )
+    from pydrake.multibody.tree import (
+        PrismaticJoint,
+        PrismaticSpring,
+        SpatialInertia,
+        UnitInertia,
+    )
+    from pydrake.systems.controllers import PidController
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, Multiplexer, Sine
+
+    s = scenario
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step)
+    plant.set_contact_model(ContactModel.kPoint)
+    if stiction_tolerance is not None:
+        plant.set_stiction_tolerance(stiction_tolerance)
+    if approximation is not None:
+        plant.set_discrete_contact_approximation(
+            getattr(DiscreteContactApproximation, approximation)
+        )
+    mass = PLATE_MASS_RATIO * s.mass
+    plate_instance = plant.AddModelInstance("plate")
+    block_instance = plant.AddModelInstance("block")
+    origin = _vec(0.0, 0.0, 0.0)
+    plate = plant.AddRigidBody(
+        "plate", plate_instance, SpatialInertia(mass, origin, UnitInertia(1.0, 1.0, 1.0))
+    )
+    carriage = plant.AddRigidBody(
+        "carriage", block_instance, SpatialInertia(0.0, origin, UnitInertia(0.0, 0.0, 0.0))
+    )
+    # The rotational inertia never enters (no rotational freedom); a sphere's, for form.
+    r2 = 0.4 * SPHERE_RADIUS**2
+    block = plant.AddRigidBody(
+        "block", block_instance, SpatialInertia(s.mass, origin, UnitInertia(r2, r2, r2))
+    )
+    x_axis, z_axis = _vec(1.0, 0.0, 0.0), _vec(0.0, 0.0, 1.0)
+    world = plant.world_frame()
+    plate_joint = plant.AddJoint(PrismaticJoint("plate_x", world, plate.body_frame(), x_axis))
+    x_joint = plant.AddJoint(PrismaticJoint("block_x", world, carriage.body_frame(), x_axis))
+    z_joint = plant.AddJoint(
+        PrismaticJoint("block_z", carriage.body_frame(), block.body_frame(), z_axis)
+    )
+    plant.AddJointActuator("plate", plate_joint)
+    plant.AddJointActuator("load", z_joint)
+    plant.AddForceElement(PrismaticSpring(x_joint, 0.0, s.stiffness))
+
+    def proximity() -> Any:
+        props = ProximityProperties()
+        AddContactMaterial(
+            dissipation=dissipation,
+            point_stiffness=point_stiffness,
+            friction=CoulombFriction(*friction),
+            properties=props,
+        )
+        return props
+
+    py, pz = PLATE_HALF_Y_Z
+    px = 2.0 * s.amplitude + 20.0 * s.x_s + 1.0  # the plate's travel plus the block's
+    plant.RegisterCollisionGeometry(
+        plate,
+        RigidTransform(_vec(0.0, 0.0, -pz)),
+        Box(2 * px, 2 * py, 2 * pz),
+        "plate",
+        proximity(),
+    )
+    plant.RegisterCollisionGeometry(
+        block,
+        RigidTransform(_vec(0.0, 0.0, SPHERE_RADIUS)),
+        Sphere(SPHERE_RADIUS),
+        "block",
+        proximity(),
+    )
+    plant.Finalize()
+
+    sine = builder.AddSystem(Sine(s.amplitude, s.omega_b, 0.0, 1))
+    desired = builder.AddSystem(Multiplexer([1, 1]))
+    builder.Connect(sine.get_output_port(0), desired.get_input_port(0))
+    builder.Connect(sine.get_output_port(1), desired.get_input_port(1))
+    wc = PLATE_BANDWIDTH_DT / dt
+    servo: Any = builder.AddSystem(
+        PidController(_vec(mass * wc * wc), _vec(0.0), _vec(2.0 * mass * wc))
+    )
+    builder.Connect(
+        plant.get_state_output_port(plate_instance), servo.get_input_port_estimated_state()
+    )
+    builder.Connect(desired.get_output_port(0), servo.get_input_port_desired_state())
+    feedforward = builder.AddSystem(Gain(mass, 1))
+    builder.Connect(sine.get_output_port(2), feedforward.get_input_port())
+    drive = builder.AddSystem(Adder(2, 1))
+    builder.Connect(servo.get_output_port_control(), drive.get_input_port(0))
+    builder.Connect(feedforward.get_output_port(), drive.get_input_port(1))
+    builder.Connect(drive.get_output_port(), plant.get_actuation_input_port(plate_instance))
+    load = builder.AddSystem(ConstantVectorSource(_vec(-s.load)))
+    builder.Connect(load.get_output_port(), plant.get_actuation_input_port(block_instance))
+    return _Model(builder.Build(), plant, plate_joint, x_joint, z_joint, block.index())
+
+
+def _contact_force(model: _Model, plant_context: Any) -> FloatArray:
+    """The contact force on the block (world frame), zero when out of contact."""
+    results = model.plant.get_contact_results_output_port().Eval(plant_context)
+    if results.num_point_pair_contacts() == 0:
+        return np.zeros(3)
+    info = results.point_pair_contact_info(0)
+    force = np.asarray(info.contact_force())  # applied on body B
+    return force if info.bodyB_index() == model.block_index else -force
+
+
+def _set_state(model: _Model, plant_context: Any, spec: RunSpec, z: float) -> None:
+    """Plate on x_b(0) with x_b'(0), block at (x0, z) with (v0, 0)."""
+    s = spec.scenario
+    model.plate_joint.set_translation(plant_context, float(s.plate_position(0.0)))
+    model.plate_joint.set_translation_rate(plant_context, float(s.plate_velocity(0.0)))
+    model.x_joint.set_translation(plant_context, spec.x0)
+    model.x_joint.set_translation_rate(plant_context, spec.v0)
+    model.z_joint.set_translation(plant_context, z)
+    model.z_joint.set_translation_rate(plant_context, 0.0)
+
+
+class _DrakeEngine(Engine):
+    """The run both variants share: build, start at rest on the contact, sample every dt."""
+
+    package = "pydrake"
+    distribution = "drake"
+
+    #: Continuous (0) or discrete (dt) plant.
+    discrete: ClassVar[bool]
+    #: The friction mode `simulate` uses when none is given (Drake has no ``"switch"``).
+    default_friction: ClassVar[str]
+
+    def simulate(
+        self,
+        scenario: Scenario,
+        *,
+        t_end: float,
+        dt: float,
+        x0: float | None = None,
+        v0: float | None = None,
+        friction: str | None = None,
+        profile: str = "tuned",
+        record_every: int = 1,
+    ) -> Trajectory:
+        """`Engine.simulate`, with ``friction`` defaulting to `default_friction`: the
+        engine's own static/kinetic law (continuous) or its one coefficient (discrete)."""
+        return super().simulate(
+            scenario,
+            t_end=t_end,
+            dt=dt,
+            x0=x0,
+            v0=v0,
+            friction=self.default_friction if friction is None else friction,
+            profile=profile,
+            record_every=record_every,
+        )
+
+    @abstractmethod
+    def _model(self, spec: RunSpec) -> _Model:
+        """The diagram for one run."""
+
+    @abstractmethod
+    def _rest_z(self, model: _Model, spec: RunSpec) -> float:
+        """Block z at which the contact carries N at rest."""
+
+    @abstractmethod
+    def _configure(
+        self, simulator: Any, model: _Model, spec: RunSpec, meta: dict[str, Any]
+    ) -> None:
+        """Integrator settings of the profile (and what they are, into ``meta``)."""
+
+    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        from pydrake.systems.analysis import Simulator
+
+        model = self._model(spec)
+        z0 = self._rest_z(model, spec)
+        simulator = Simulator(model.diagram)
+        context = simulator.get_mutable_context()
+        plant_context = model.plant.GetMyMutableContextFromRoot(context)
+        _set_state(model, plant_context, spec, z0)
+        self._configure(simulator, model, spec, meta)
+        simulator.Initialize()
+        nsample = spec.steps + 1
+        state = np.empty((nsample, 6))  # plate x, block x, block z, then their rates
+        force = np.empty((nsample, 3))
+        plant, dt, advance = model.plant, spec.dt, simulator.AdvanceTo
+        for k in range(nsample):
+            if k:
+                advance(k * dt)
+            state[k] = plant.GetPositionsAndVelocities(plant_context)
+            force[k] = _contact_force(model, plant_context)
+        if self.discrete:
+            force[0] = (0.0, 0.0, spec.scenario.normal_force)  # no step has run yet
+        else:
+            meta["integrator_steps"] = simulator.get_integrator().get_num_steps_taken()
+        return _trajectory(spec, meta, state, force)
+
+
+def _trajectory(
+    spec: RunSpec, meta: dict[str, Any], state: FloatArray, force: FloatArray
+) -> Trajectory:
+    s = spec.scenario
+    keep = slice(None, None, spec.record_every)
+    t = (np.arange(len(state), dtype=np.float64) * spec.dt)[keep]
+    state, force = state[keep], force[keep]
+    track = np.abs(state[:, 0] - s.plate_position(t))
+    meta["plate_tracking_error"] = float(track.max())
+    meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+    normal = force[:, 2].copy()
+    meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
+    return Trajectory(
+        s,
+        t,
+        state[:, 1].copy(),
+        state[:, 4].copy(),
+        state[:, 0].copy(),
+        state[:, 3].copy(),
+        force[:, 0].copy(),
+        None,
+        normal,
+        None,
+        meta,
+    )
+
+
+class DrakeContinuous(_DrakeEngine):
+    """Continuous plant (time_step = 0): Stribeck friction, error-controlled integration."""
+
+    name = "drake-continuous"
+    discrete = False
+    default_friction = "native"
+    capabilities = Capabilities(
+        native_static_kinetic=True,
+        friction_modes=("native", "kinetic", "static"),
+        normal_force=True,
+        stick_flag=False,
+        notes=(
+            "mu_s != mu_k natively (Stribeck curve over the stiction tolerance v_s), but a "
+            "stick is a creep: the friction is a steep function of the slip speed below v_s, "
+            "so a held block slides at |v_rel| = v_s step5^-1(|f| / F_s) <= v_s. Compliant "
+            "point contact; the plate follows x_b through a PD servo with feedforward (not "
+            "prescribed exactly). Slow: the stiff stick needs ~1e5 integrator steps per "
+            "period at the tuned v_s = 1e-5 m/s."
+        ),
+    )
+
+    def __init__(self, tuned: ContinuousSettings = CONTINUOUS_TUNED) -> None:
+        self.tuned = tuned
+
+    def _settings(self, spec: RunSpec) -> ContinuousSettings:
+        return self.tuned if spec.profile == "tuned" else ContinuousSettings()
+
+    def _model(self, spec: RunSpec) -> _Model:
+        return _build(
+            spec.scenario,
+            time_step=0.0,
+            dt=spec.dt,
+            friction=_friction(spec.scenario, spec.friction),
+            stiction_tolerance=self._settings(spec).stiction_tolerance,
+        )
+
+    def _rest_z(self, model: _Model, spec: RunSpec) -> float:
+        """The compliant normal force is k times the penetration at rest: probe it once."""
+        context = model.diagram.CreateDefaultContext()
+        plant_context = model.plant.GetMyMutableContextFromRoot(context)
+        _set_state(model, plant_context, spec, -PROBE_DEPTH)
+        normal = _contact_force(model, plant_context)[2]
+        return -PROBE_DEPTH * spec.scenario.normal_force / normal
+
+    def _configure(
+        self, simulator: Any, model: _Model, spec: RunSpec, meta: dict[str, Any]
+    ) -> None:
+        from pydrake.systems.analysis import ResetIntegratorFromFlags
+
+        settings = self._settings(spec)
+        integrator = simulator.get_mutable_integrator()
+        if settings.integrator is not None:
+            integrator = ResetIntegratorFromFlags(
+                simulator, settings.integrator, integrator.get_maximum_step_size()
+            )
+        if settings.accuracy is not None:
+            integrator.set_target_accuracy(settings.accuracy)
+        meta["integrator"] = type(integrator).__name__
+        meta["accuracy"] = integrator.get_target_accuracy()
+        meta["stiction_tolerance"] = settings.stiction_tolerance or _DEFAULT_STICTION_TOLERANCE
+
+
+class DrakeDiscrete(_DrakeEngine):
+    """Discrete plant (time_step = dt): friction as a constraint, dynamic coefficient only."""
+
+    name = "drake-discrete"
+    discrete = True
+    default_friction = "kinetic"
+    capabilities = Capabilities(
+        native_static_kinetic=False,
+        friction_modes=("kinetic", "static"),
+        normal_force=True,
+        stick_flag=False,
+        notes=(
+            "Discrete mode ignores the static coefficient: Drake's discrete contact solvers "
+            'use the dynamic one only, so mu_s != mu_k is not represented ("static" sets '
+            "the dynamic coefficient to mu_s). Compliant point contact; the plate follows "
+            "x_b through a PD servo with feedforward (not prescribed exactly)."
+        ),
+    )
+
+    def __init__(self, tuned: DiscreteSettings = DISCRETE_TUNED) -> None:
+        self.tuned = tuned
+
+    def _settings(self, spec: RunSpec) -> DiscreteSettings:
+        return self.tuned if spec.profile == "tuned" else DiscreteSettings()
+
+    def _model(self, spec: RunSpec) -> _Model:
+        return self._build(spec.scenario, spec)
+
+    def _build(self, scenario: Scenario, spec: RunSpec) -> _Model:
+        settings = self._settings(spec)
+        return _build(
+            scenario,
+            time_step=spec.dt,
+            dt=spec.dt,
+            friction=_friction(spec.scenario, spec.friction),
+            stiction_tolerance=settings.stiction_tolerance,
+            approximation=settings.approximation,
+            point_stiffness=settings.point_stiffness,
+            dissipation=settings.dissipation,
+        )
+
+    def _rest_z(self, model: _Model, spec: RunSpec) -> float:
+        """Settle the block on a plate at rest: the discrete contact force at rest depends on
+        the solver, so the rest penetration is found by stepping, not probed."""
+        from pydrake.systems.analysis import Simulator
+
+        s = spec.scenario
+        still = self._build(s.replace(amplitude=0.0), spec)
+        simulator = Simulator(still.diagram)
+        plant_context = still.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+        rest = RunSpec(
+            s.replace(amplitude=0.0), spec.t_end, spec.dt, 0.0, 0.0, "kinetic", spec.profile, 1
+        )
+        _set_state(still, plant_context, rest, 0.0)
+        simulator.AdvanceTo(SETTLE_STEPS * spec.dt)
+        return float(still.z_joint.get_translation(plant_context))
+
+    def _configure(
+        self, simulator: Any, model: _Model, spec: RunSpec, meta: dict[str, Any]
+    ) -> None:
+        settings = self._settings(spec)
+        meta["approximation"] = model.plant.get_discrete_contact_approximation().name
+        meta["stiction_tolerance"] = settings.stiction_tolerance or _DEFAULT_STICTION_TOLERANCE
