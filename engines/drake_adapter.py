@@ -133,6 +133,11 @@ class DiscreteSettings:
 #: - Accuracy at v_s = 1e-5: RK3 1e-6 loses the stick (3.9e-2), 1e-7 converged (7.4e-4;
 #:   1e-8 7.5e-4). Implicit Euler 1e-6: 1.7e-2 in 17 k steps; Radau3 at 1e-6 did not
 #:   finish in 3 min (Newton on the stiff stick). Explicit RK3 at 1e-7 is kept.
+#: - Creep during a held stick (alpha 1.2, Omega 0.8, one period, max|x - x_plate|):
+#:   1.03e-3, 1.03e-4, 1.03e-5 x_s at v_s = 1e-3, 1e-4, 1e-5 -- linear in v_s, zero mean.
+#:   That period costs 650 k steps (28 s) at the tuned v_s: a stick is the stiffest phase.
+#: - Contact stiffness 1e6 N/m, dissipation 1 s/m instead of the defaults: no change
+#:   (8.3e-2 vs 8.4e-2 at default accuracy): the normal force stays N, so defaults stay.
 CONTINUOUS_TUNED = ContinuousSettings(
     stiction_tolerance=1e-5, integrator="runge_kutta3", accuracy=1e-7
 )
