@@ -8,6 +8,7 @@ from __future__ import annotations
 from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
 from .bullet_adapter import BulletEngine
 from .dart_adapter import DartEngine
+from .drake_adapter import DrakeContinuous, DrakeDiscrete
 from .mujoco_adapter import MujocoContact, MujocoJoint
 from .pymunk_adapter import PymunkEngine
 
@@ -17,6 +18,8 @@ REGISTRY["mujoco-contact"] = MujocoContact()
 REGISTRY["pymunk"] = PymunkEngine()
 REGISTRY["pybullet"] = BulletEngine()
 REGISTRY["dart"] = DartEngine()
+REGISTRY["drake-continuous"] = DrakeContinuous()
+REGISTRY["drake-discrete"] = DrakeDiscrete()
 
 
 def get(name: str) -> Engine:
