@@ -144,6 +144,13 @@ class Engine(ABC):
         except importlib.metadata.PackageNotFoundError:
             return "not installed"
 
+    @property
+    def default_friction(self) -> str:
+        """The mode closest to the paper's law the adapter has: its own static/kinetic
+        model (``"native"``), else the emulated ``"switch"``, else its first mode."""
+        modes = self.capabilities.friction_modes
+        return next((m for m in ("native", "switch") if m in modes), modes[0])
+
     def simulate(
         self,
         scenario: Scenario,
@@ -152,7 +159,7 @@ class Engine(ABC):
         dt: float,
         x0: float | None = None,
         v0: float | None = None,
-        friction: str = "switch",
+        friction: str | None = None,
         profile: str = "tuned",
         record_every: int = 1,
     ) -> Trajectory:
@@ -167,8 +174,8 @@ class Engine(ABC):
             20 steps per period).
         x0, v0 : float, optional
             Initial block position and velocity; by default relative rest at x_b(0).
-        friction : str
-            One of ``capabilities.friction_modes``.
+        friction : str, optional
+            One of ``capabilities.friction_modes``; by default `default_friction`.
         profile : {"default", "tuned"}
             The engine's defaults, or the best settings found.
         record_every : int
@@ -184,6 +191,8 @@ class Engine(ABC):
         ValueError
             For arguments out of range (named, with the expected and actual value).
         """
+        if friction is None:
+            friction = self.default_friction
         spec = self._validate(scenario, t_end, dt, x0, v0, friction, profile, record_every)
         meta: dict[str, Any] = {
             "source": self.name,

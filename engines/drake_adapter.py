@@ -332,33 +332,6 @@ class _DrakeEngine(Engine):
 
     #: Continuous (0) or discrete (dt) plant.
     discrete: ClassVar[bool]
-    #: The friction mode `simulate` uses when none is given (Drake has no ``"switch"``).
-    default_friction: ClassVar[str]
-
-    def simulate(
-        self,
-        scenario: Scenario,
-        *,
-        t_end: float,
-        dt: float,
-        x0: float | None = None,
-        v0: float | None = None,
-        friction: str | None = None,
-        profile: str = "tuned",
-        record_every: int = 1,
-    ) -> Trajectory:
-        """`Engine.simulate`, with ``friction`` defaulting to `default_friction`: the
-        engine's own static/kinetic law (continuous) or its one coefficient (discrete)."""
-        return super().simulate(
-            scenario,
-            t_end=t_end,
-            dt=dt,
-            x0=x0,
-            v0=v0,
-            friction=self.default_friction if friction is None else friction,
-            profile=profile,
-            record_every=record_every,
-        )
 
     @abstractmethod
     def _model(self, spec: RunSpec) -> _Model:
@@ -433,7 +406,6 @@ class DrakeContinuous(_DrakeEngine):
 
     name = "drake-continuous"
     discrete = False
-    default_friction = "native"
     capabilities = Capabilities(
         native_static_kinetic=True,
         friction_modes=("native", "kinetic", "static"),
@@ -495,7 +467,6 @@ class DrakeDiscrete(_DrakeEngine):
 
     name = "drake-discrete"
     discrete = True
-    default_friction = "kinetic"
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static"),

@@ -172,7 +172,28 @@ def test_bad_input_is_a_value_error(name: str) -> None:
 
 
 def test_registry_has_the_issue_variants() -> None:
-    assert {"mujoco-joint", "mujoco-contact", "pymunk"} <= set(REGISTRY)
+    assert {
+        "mujoco-joint",
+        "mujoco-contact",
+        "pymunk",
+        "drake-continuous",
+        "drake-discrete",
+        "pybullet",
+        "dart",
+    } <= set(REGISTRY)
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_default_friction_is_the_closest_to_the_papers_law(name: str) -> None:
+    """Without ``friction`` an engine runs its own static/kinetic law where it has one,
+    else the emulated switch; the run says which."""
+    engine = _engine(name)
+    modes = engine.capabilities.friction_modes
+    expected = "native" if "native" in modes else "switch" if "switch" in modes else modes[0]
+    assert engine.default_friction == expected
+    assert ("native" in modes) == engine.capabilities.native_static_kinetic
+    traj = engine.simulate(SCENARIO, t_end=20 * DT, dt=DT)
+    assert traj.ok and traj.meta["friction_mode"] == expected
 
 
 def test_unknown_engine_lists_the_valid_names() -> None:
