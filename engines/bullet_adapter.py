@@ -51,6 +51,9 @@ force needed to stick (see `_switch_rule`). Bullet has no mu_s != mu_k of its ow
 
 from __future__ import annotations
 
+import ctypes
+import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -104,6 +107,29 @@ TUNED_BODY_SETTINGS: dict[str, float] = {"linearDamping": 0.0, "angularDamping":
 #: warmStartingFactor 0 and 1 (default 0.1); contactSlop 0 (block started at z = 0).
 #: One resting contact of constant normal force against a motor-held plate is solved
 #: exactly in the first solver sweep; restitution is 0 by default.
+
+
+def _pybullet() -> Any:
+    """The pybullet module, imported with its "pybullet build time" banner silenced.
+
+    The banner is a C ``printf`` to stderr at import, which would land in the middle of a
+    CLI's progress bar; file descriptor 2 points at /dev/null during the import (C's
+    buffers flushed there before it is restored).
+    """
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+            import pybullet
+
+            ctypes.CDLL(None).fflush(None)
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    return pybullet
 
 
 @dataclass
@@ -167,7 +193,7 @@ def build_model(spec: RunSpec) -> BulletModel:
     with the coefficient of ``spec.friction`` (the one a switch starts with). The caller
     owns the client and must disconnect it.
     """
-    import pybullet as p
+    p = _pybullet()
 
     s = spec.scenario
     client = int(p.connect(p.DIRECT))
@@ -277,7 +303,7 @@ class BulletEngine(Engine):
         user writes (plate motor target, spring and load force from the block's joint
         state, ``stepSimulation``); nothing is recorded, no coefficient is switched.
         """
-        import pybullet as p
+        p = _pybullet()
 
         spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
         model = build_model(spec)
@@ -312,7 +338,7 @@ class BulletEngine(Engine):
             p.disconnect(physicsClientId=model.client)
 
     def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
-        import pybullet as p
+        p = _pybullet()
 
         model = build_model(spec)
         try:

@@ -6,6 +6,9 @@ dt; each case is a few thousand to ~2.4e4 steps (a fraction of a second to ~1 s 
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -254,3 +257,18 @@ def test_bad_input(kwargs: dict[str, object], match: str) -> None:
     args: dict[str, object] = {"t_end": 1e-3, "dt": DT, **kwargs}
     with pytest.raises(ValueError, match=match):
         ENGINE.simulate(STICK_SLIP, **args)  # type: ignore[arg-type]
+
+
+def test_import_banner_is_silenced() -> None:
+    """pybullet prints a build-time banner to stderr at import; the adapter's import keeps
+    it out of the CLI's output (and stderr still works afterwards)."""
+    code = (
+        "import sys; from engines import REGISTRY; from reference import Scenario; "
+        "s = Scenario.from_dimensionless(3.0, 0.5, 2 / 3); "
+        "assert REGISTRY['pybullet'].simulate(s, t_end=1e-4, dt=1e-5).ok; "
+        "print('after', file=sys.stderr)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "build time" not in done.stderr + done.stdout
+    assert done.stderr.strip() == "after"
