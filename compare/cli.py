@@ -313,10 +313,11 @@ def _print_events(spec: SuiteScenario, events: Any, limit: int) -> None:
 
 
 def _sweep_engines(
-    engines: str | None, friction: list[str], profile: list[str], dt: list[float]
+    engines: str | None, friction: list[str] | None, profile: list[str], dt: list[float]
 ) -> tuple[EngineConfig, ...]:
     """Every (variant, mode, profile, dt) combination the engine supports; a mode a
-    variant lacks is skipped with a note."""
+    variant lacks is skipped with a note. Without ``friction`` each variant runs its
+    `default_friction` (native, else the emulated switch)."""
     names = _engines(engines) or []
     configs = []
     for name in names:
@@ -325,7 +326,7 @@ def _sweep_engines(
         if not REGISTRY[name].available():
             _fail(f"--engines: {name} is not installed ({REGISTRY[name].distribution})")
         modes = REGISTRY[name].capabilities.friction_modes
-        for mode in friction:
+        for mode in friction or [REGISTRY[name].default_friction]:
             if mode not in modes:
                 err_console.print(f"note: {name} has no friction mode {mode!r}; skipped")
                 continue
@@ -405,7 +406,10 @@ def sweep_command(
         ),
     ] = None,
     friction: Annotated[
-        list[str] | None, typer.Option("--friction", help="Engine friction mode; repeatable.")
+        list[str] | None,
+        typer.Option(
+            "--friction", help="Engine friction mode; repeatable (default: native, else switch)."
+        ),
     ] = None,
     profile: Annotated[
         list[str] | None, typer.Option("--profile", help="Engine profile; repeatable.")
@@ -435,9 +439,7 @@ def sweep_command(
             eta=eta,
             omega=Axis.parse("Omega", omega, log=log_omega),
             alpha=Axis.parse("alpha", alpha, log=log_alpha),
-            engines=_sweep_engines(
-                engines, friction or ["switch"], profile or ["tuned"], dt or [1e-5]
-            ),
+            engines=_sweep_engines(engines, friction, profile or ["tuned"], dt or [1e-5]),
             periods=periods,
             states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
         )
