@@ -32,6 +32,8 @@ _MAX_STEPS = 200_000
 #: of the terms of u) or when the next certified step no longer moves tau: the time error
 #: is then ~1e-15 of the natural period at a simple root.
 _ROOT_TOL = 1e-15
+#: A stick whose required friction is this close to a bound (in units of F_s) starts on it.
+BOUND_TOL = 1e-12
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -69,7 +71,7 @@ def stick_exit(alpha, Om, lam, tau_s, tau_limit):
         theta = root if b * a > 0.0 else math.pi - root
         delta = (theta - phase_s) % _TWO_PI
         # a stick that starts exactly on the bound and moving outward ends at once
-        if delta > _TWO_PI - 1e-9 and abs(f_s - b) <= 1e-12:
+        if delta > _TWO_PI - 1e-9 and abs(f_s - b) <= BOUND_TOL:
             delta = 0.0
         tau_e = tau_s + delta / Om
         if tau_e < best:

@@ -309,7 +309,11 @@ def initial_phase(
     u = vi - s.alpha * s.Omega * math.cos(ob)
     if rest or abs(u) <= _REST_TOL * (abs(vi) + s.alpha * s.Omega + 1.0):
         f = xi - s.alpha * s.Omega**2 * math.sin(ob)  # friction needed to stick (eq. 6)
-        if abs(f) <= 1.0:
+        # a stick that starts on the bound with f heading out of it would end at once
+        # (eq. 12): it is a slide from rest, as for |f| > 1 (no event at t0)
+        df = s.alpha * (1.0 - s.Omega**2) * s.Omega * math.cos(ob)
+        on_bound_leaving = abs(abs(f) - 1.0) <= _kernel.BOUND_TOL and f * df > 0.0
+        if abs(f) <= 1.0 and not on_bound_leaving:
             return STICK, xi, s.alpha * s.Omega * math.cos(ob), xi - s.alpha * math.sin(ob), False
         return (-1 if f > 0 else 1), xi, s.alpha * s.Omega * math.cos(ob), 0.0, True
     return (1 if u > 0 else -1), xi, vi, 0.0, False

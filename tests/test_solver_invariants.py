@@ -106,7 +106,9 @@ def check_phases(sol: Solution) -> None:
             assert np.all(np.abs(tr.v_rel) <= ROUND * vs)
         else:
             np.testing.assert_allclose(tr.friction, -code * s.F_k, rtol=ROUND, atol=0)
-            assert np.all(tr.v_rel * code > 0), f"{p.kind} with v_rel of the other sign"
+            # the slide's direction, above rounding: a slide that ends exactly on |f| = eta
+            # (a turning point at the spring's equilibrium with F_k) rests to rounding
+            assert np.all(tr.v_rel * code > -ROUND * vs), f"{p.kind} with v_rel of the other sign"
 
 
 def matches_independent(
@@ -283,6 +285,28 @@ def test_alpha_zero_is_the_coulomb_damped_oscillator() -> None:
     matches_independent(s, sol.t_end, 5.3 * s.x_s)
     tr = sol.sample(np.linspace(sol.events[-1].t, sol.t_end, 50))
     np.testing.assert_allclose(tr.x, -0.3 * s.x_s, rtol=0, atol=ROUND * s.x_s)
+
+
+def test_turning_point_exactly_on_the_kinetic_bound() -> None:
+    """Plate at rest, eta = 31/64, released at 93/64 x_s: the first half swing ends at
+    x = 2 eta - 93/64 = -eta exactly, where the spring holds exactly F_k. The block then
+    stays there (to rounding) whichever side of eq. 15's bound rounding puts it."""
+    s = Scenario.from_dimensionless(0.0, 0.3, 31 / 64)
+    sol = solve(s, 3 * s.period_n, x0=93 / 64 * s.x_s, v0=0.0)
+    check_all(sol)
+    half = 0.5 * s.period_n
+    tr = sol.sample(np.linspace(half, sol.t_end, 50))
+    np.testing.assert_allclose(tr.x, -31 / 64 * s.x_s, rtol=0, atol=ROUND * s.x_s)
+
+
+def test_rest_start_exactly_on_the_static_bound_is_a_slide() -> None:
+    """eta = 1, relative rest at x0 = -A = -x_s: the friction needed is exactly -F_s and
+    growing in size, so the block slides from t0 on, as for |f| > 1 (no event at t0)."""
+    s = Scenario.from_dimensionless(1.0, 2.0, 1.0)
+    sol = solve(s, 0.5 * s.period_b, x0=-s.amplitude)
+    check_all(sol)
+    assert sol.phases[0].kind == "slide+"
+    assert all(e.t > sol.t0 for e in sol.events)
 
 
 @pytest.mark.parametrize("Omega", [0.05, 0.7, 3.0])
