@@ -432,8 +432,9 @@ def confusion(agreement: pd.DataFrame, source: str) -> pd.DataFrame:
 def summarize_atlas(rows: pd.DataFrame) -> dict[str, Any]:
     """The atlas in numbers, per source (JSON-ready): cells and states, how many settled,
     the verdicts against the analytic regions, bistable cells, the regimes, the median
-    compute time per cell, and for engines the agreement and confusion matrix against
-    the reference."""
+    compute time per cell, and for engines the agreement with the reference (over all
+    states, and over the states both settled: where a difference is a wrong regime, not
+    a slower or faster approach) and the confusion matrix."""
     cells = cell_verdicts(rows)
     agreement = engine_agreement(rows)
     out: dict[str, Any] = {}
@@ -458,6 +459,11 @@ def summarize_atlas(rows: pd.DataFrame) -> dict[str, Any]:
             both = agreement[agreement["source"] == source]
             matrix = confusion(agreement, str(source))
             entry["agreement"] = float(both["agrees"].mean()) if len(both) else float("nan")
+            settled = both[both["regime"].isin(SETTLED) & both["reference_regime"].isin(SETTLED)]
+            entry["both_settled"] = len(settled)
+            entry["agreement_when_both_settled"] = (
+                float(settled["agrees"].mean()) if len(settled) else float("nan")
+            )
             entry["confusion"] = {
                 ref: {col: int(matrix.loc[ref, col]) for col in matrix.columns}
                 for ref in matrix.index

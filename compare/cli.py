@@ -372,23 +372,28 @@ class _SweepBar:
 def _print_atlas(summary: dict[str, Any]) -> None:
     table = Table(
         title="regime atlas: cells that agree with, contradict or leave undecided the "
-        "analytic regions of Fig. 4; states in the reference's regime (vs ref)",
+        "analytic regions of Fig. 4 (bist: bistable cells); states in the reference's "
+        "regime (all; of those both settled)",
         box=box.SIMPLE_HEAD,
     )
-    for name in ("source", "cells", "states", "settled", "agree", "contra", "undec",
-                 "bistable", "vs ref", "s/cell"):  # fmt: skip
-        table.add_column(name, justify="left" if name == "source" else "right", no_wrap=True)
+    table.add_column("source", overflow="fold", min_width=14)
+    for name in ("cells", "settled", "agree", "contra", "undec", "bist", "vs ref"):
+        table.add_column(name, justify="right", no_wrap=True)
     for source, e in summary["sources"].items():
         v = e["verdicts"]
         agreement = e.get("agreement")
         table.add_row(
-            source, str(e["cells"]), str(e["states"]), f"{100 * e['settled_share']:.1f} %",
+            source, str(e["cells"]), f"{100 * e['settled_share']:.0f} %",
             str(v.get("agrees", 0)), str(v.get("contradicts", 0)), str(v.get("undecided", 0)),
             str(sum(e["bistable_cells_by_region"].values())),
-            "" if agreement is None else f"{100 * agreement:.1f} %",
-            f"{e['median_seconds_per_cell']:.3g}",
+            "" if agreement is None else f"{100 * agreement:.0f}; "
+            f"{100 * e['agreement_when_both_settled']:.0f} %",
         )  # fmt: skip
     out_console.print(table)
+    seconds = ", ".join(
+        f"{source} {e['median_seconds_per_cell']:.2g} s" for source, e in summary["sources"].items()
+    )
+    out_console.print(f"compute per cell (median): {seconds}")
 
 
 @app.command("sweep")

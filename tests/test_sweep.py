@@ -141,6 +141,9 @@ def test_killed_sweep_resumes_to_the_same_table(tmp_path):
     engine = summary["pymunk_switch_tuned_1e-05"]
     assert engine["cells"] == 9 and engine["states"] == 18
     assert 0.0 <= engine["agreement"] <= 1.0
+    assert 0 <= engine["both_settled"] <= 18
+    if engine["both_settled"]:
+        assert 0.0 <= engine["agreement_when_both_settled"] <= 1.0
     assert sum(map(sum, (row.values() for row in engine["confusion"].values()))) == 18
     for name in ("atlas-reference.png", "atlas-pymunk_switch_tuned_1e-05.png", "agreement.png"):
         assert imread(out / name).ndim == 3
