@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 import re
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -184,30 +185,43 @@ def initial_state(scenario: Scenario, name: str) -> tuple[float | None, float | 
     raise ValueError(f"initial state must be one of {list(INITIAL_STATES)}, got {name!r}")
 
 
-def _row(
+#: What classifies one initial state (x0, v0): its long-term response, or None and why not.
+Classifier = Callable[[float | None, float | None], tuple[LongTerm | None, str]]
+
+
+def _state_rows(
     source: str,
-    cell: tuple[int, int, float, float, float, int],
-    state: str,
-    x0: float | None,
-    v0: float | None,
-    scenario: Scenario,
+    cell: tuple[int, int, float, float],
+    eta: float,
+    states: tuple[str, ...],
     config: dict[str, Any],
-) -> dict[str, Any]:
-    i_omega, i_alpha, omega, alpha, eta, reg = cell
-    x, v = scenario.initial_state(x0, v0)
-    return {
-        "source": source,
-        "i_omega": i_omega,
-        "i_alpha": i_alpha,
-        "Omega": omega,
-        "alpha": alpha,
-        "eta": eta,
-        "region": reg,
-        "state": state,
-        "x0": x / scenario.x_s,
-        "v0": v / (scenario.x_s * scenario.omega_n),
-        **config,
-    }
+    classify: Callable[[Scenario], Classifier],
+) -> list[dict[str, Any]]:
+    """One row per initial state of ``cell`` that exists, classified by ``classify``; a
+    state that raises becomes a row with regime ``"failed"`` and the error."""
+    i_omega, i_alpha, omega, alpha = cell
+    scenario = Scenario.from_dimensionless(alpha, omega, eta)
+    of_state = classify(scenario)
+    head = {"source": source, "i_omega": i_omega, "i_alpha": i_alpha, "Omega": omega,
+            "alpha": alpha, "eta": eta, "region": int(region(omega, alpha, eta))}  # fmt: skip
+    rows = []
+    for state in states:
+        x0v0 = initial_state(scenario, state)
+        if x0v0 is None:
+            continue
+        x, v = scenario.initial_state(*x0v0)
+        start = time.perf_counter()
+        try:
+            lt, error = of_state(*x0v0)
+        except Exception as exc:  # a failing state is a row, not a failed sweep
+            lt, error = None, f"{type(exc).__name__}: {exc}"
+        rows.append(
+            head
+            | {"state": state, "x0": x / scenario.x_s, "v0": v / (scenario.x_s * scenario.omega_n)}
+            | config
+            | _result(lt, error, time.perf_counter() - start)
+        )
+    return rows
 
 
 def _result(lt: LongTerm | None, error: str, wall: float) -> dict[str, Any]:
@@ -253,27 +267,17 @@ def reference_rows(
     >>> rows[0]["regime"], rows[0]["region"]
     ('stick', 1)
     """
-    rows = []
-    for i_omega, i_alpha, omega, alpha in cells:
-        scenario = Scenario.from_dimensionless(alpha, omega, eta)
-        cell = (i_omega, i_alpha, omega, alpha, eta, int(region(omega, alpha, eta)))
-        for state in states:
-            x0v0 = initial_state(scenario, state)
-            if x0v0 is None:
-                continue
-            start = time.perf_counter()
-            lt: LongTerm | None = None
-            error = ""
-            try:
-                lt = long_term(
-                    scenario, x0=x0v0[0], v0=x0v0[1], max_periods=periods, max_multiple=max_multiple
-                )
-            except Exception as exc:  # a failing state is a row, not a failed sweep
-                error = f"{type(exc).__name__}: {exc}"
-            rows.append(
-                _row("reference", cell, state, *x0v0, scenario, REFERENCE_CONFIG)
-                | _result(lt, error, time.perf_counter() - start)
-            )
+
+    def classify(scenario: Scenario) -> Classifier:
+        def of_state(x0: float | None, v0: float | None) -> tuple[LongTerm | None, str]:
+            lt = long_term(scenario, x0=x0, v0=v0, max_periods=periods, max_multiple=max_multiple)
+            return lt, ""
+
+        return of_state
+
+    rows: list[dict[str, Any]] = []
+    for cell in cells:
+        rows += _state_rows("reference", cell, eta, states, REFERENCE_CONFIG, classify)
     return rows
 
 
@@ -322,41 +326,26 @@ def engine_rows(
     The engine runs ``periods`` surface periods from each state; a crash or a NaN (a
     failed `Trajectory`) becomes a row with regime ``"failed"`` and the engine's message.
     """
-    i_omega, i_alpha, omega, alpha = cell
-    scenario = Scenario.from_dimensionless(alpha, omega, eta)
-    full = (i_omega, i_alpha, omega, alpha, eta, int(region(omega, alpha, eta)))
     engine = REGISTRY[config.variant]
-    extra = {"variant": config.variant, "friction": config.friction,
-             "profile": config.profile, "dt": config.dt}  # fmt: skip
-    rows = []
-    for state in states:
-        x0v0 = initial_state(scenario, state)
-        if x0v0 is None:
-            continue
-        start = time.perf_counter()
-        lt: LongTerm | None = None
-        error = ""
-        try:
+
+    def classify(scenario: Scenario) -> Classifier:
+        def of_state(x0: float | None, v0: float | None) -> tuple[LongTerm | None, str]:
             traj = engine.simulate(
                 scenario,
                 t_end=periods * scenario.period_b,
                 dt=config.dt,
-                x0=x0v0[0],
-                v0=x0v0[1],
+                x0=x0,
+                v0=v0,
                 friction=config.friction,
                 profile=config.profile,
             )
-            if traj.ok:
-                lt = engine_long_term(traj, max_multiple=max_multiple)
-            else:
-                error = traj.message
-        except Exception as exc:  # a failing state is a row, not a failed sweep
-            error = f"{type(exc).__name__}: {exc}"
-        rows.append(
-            _row(config.source, full, state, *x0v0, scenario, extra)
-            | _result(lt, error, time.perf_counter() - start)
-        )
-    return rows
+            if not traj.ok:
+                return None, traj.message
+            return engine_long_term(traj, max_multiple=max_multiple), ""
+
+        return of_state
+
+    return _state_rows(config.source, cell, eta, states, asdict(config), classify)
 
 
 # --- analysis --------------------------------------------------------------------------------
