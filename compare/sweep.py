@@ -318,6 +318,9 @@ def run_sweep(
         Bad arguments, an unreachable scheduler, an output directory in the way.
     """
     sweep.validate()
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):  # fmt: skip
+        raise InputError(f"--workers must be an integer >= 1, got {workers!r}")
     out = Path(out)
     prepare(sweep, out, resume=resume)
     tasks = sweep.tasks()
@@ -375,8 +378,6 @@ class dask_client:
                 ) from None
             return self.client
         n = self.workers if self.workers is not None else (os.cpu_count() or 1)
-        if not (isinstance(n, int) and n >= 1):
-            raise InputError(f"workers must be an integer >= 1, got {n!r}")
         self.cluster = LocalCluster(
             n_workers=n,
             threads_per_worker=1,

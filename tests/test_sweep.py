@@ -214,6 +214,7 @@ def test_output_holding_a_sweep_needs_resume(tmp_path):
         (("--states", "rest,upside-down"), "--states must name some of"),
         (("--engines", "no-such-engine"), "--engines: engine must be one of"),
         (("--engines", "pymunk", "--dt", "0.01"), "--dt must be at most"),
+        (("--workers", "0"), "--workers must be an integer >= 1, got 0"),
     ],
 )
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
