@@ -76,6 +76,18 @@ def _fail(message: str) -> NoReturn:
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
+def _progress_bar(label: str) -> RichBar:
+    """A progress bar on stderr: label, bar, done/total, elapsed, remaining."""
+    return RichBar(
+        TextColumn(label),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+    )
+
+
 class _Bars:
     """The runner's `Progress`, drawn as a rich progress bar on stderr.
 
@@ -84,14 +96,7 @@ class _Bars:
     """
 
     def __init__(self) -> None:
-        self.bar = RichBar(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=err_console,
-        )
+        self.bar = _progress_bar("{task.description}")
         self.task = self.bar.add_task("starting", total=None)
 
     def start(self, total: int) -> None:
@@ -340,14 +345,7 @@ class _SweepBar:
     """`SweepProgress` as a rich progress bar on stderr."""
 
     def __init__(self) -> None:
-        self.bar = RichBar(
-            TextColumn("atlas tasks"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=err_console,
-        )
+        self.bar = _progress_bar("atlas tasks")
         self.task = self.bar.add_task("atlas", total=None)
         self.started = False
 
