@@ -242,23 +242,6 @@ def test_capabilities_are_honest() -> None:
         ENGINE.simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"dt": STICK_SLIP.period_n / 10}, "dt must be in"),
-        ({"t_end": 0.0}, "t_end must be"),
-        ({"t_end": -1.0}, "t_end must be"),
-        ({"friction": "coulomb"}, "friction must be one of"),
-        ({"profile": "fast"}, "profile must be one of"),
-        ({"record_every": 0}, "record_every must be"),
-    ],
-)
-def test_bad_input(kwargs: dict[str, object], match: str) -> None:
-    args: dict[str, object] = {"t_end": 1e-3, "dt": DT, **kwargs}
-    with pytest.raises(ValueError, match=match):
-        ENGINE.simulate(STICK_SLIP, **args)  # type: ignore[arg-type]
-
-
 def test_import_banner_is_silenced() -> None:
     """pybullet prints a build-time banner to stderr at import; the adapter's import keeps
     it out of the CLI's output (and stderr still works afterwards)."""

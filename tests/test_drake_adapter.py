@@ -160,19 +160,3 @@ def test_capabilities_are_honest() -> None:
             REGISTRY[name].simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="switch")
     with pytest.raises(ValueError, match="friction must be one of"):
         REGISTRY["drake-discrete"].simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"t_end": 0.0, "dt": DT}, "t_end"),
-        ({"t_end": 1e-3, "dt": STICK_SLIP.period_n / 10}, "dt must be in"),
-        ({"t_end": 1e-3, "dt": DT, "friction": "stribeck"}, "friction must be one of"),
-        ({"t_end": 1e-3, "dt": DT, "profile": "fast"}, "profile must be one of"),
-        ({"t_end": 1e-3, "dt": DT, "record_every": 0}, "record_every"),
-    ],
-)
-@pytest.mark.parametrize("name", ["drake-continuous", "drake-discrete"])
-def test_bad_input(name: str, kwargs: dict, match: str) -> None:
-    with pytest.raises(ValueError, match=match):
-        REGISTRY[name].simulate(STICK_SLIP, **kwargs)

@@ -157,14 +157,19 @@ def test_record_every_keeps_every_nth_step(
 
 @pytest.mark.parametrize("name", list(REGISTRY))
 def test_bad_input_is_a_value_error(name: str) -> None:
+    """`Engine.simulate` checks its arguments once for every adapter (`Engine._validate`)."""
     engine = _engine(name)
     too_coarse = SCENARIO.period_n / 10
     for kwargs, match in (
         ({"dt": too_coarse}, "dt must be in"),
+        ({"dt": 0.0}, "dt must be in"),
         ({"t_end": 0.0}, "t_end must be"),
+        ({"t_end": -1.0}, "t_end must be"),
+        ({"t_end": float("nan")}, "t_end must be"),
         ({"friction": "no-such-mode"}, "friction must be one of"),
         ({"profile": "no-such-profile"}, "profile must be one of"),
         ({"record_every": 0}, "record_every must be"),
+        ({"record_every": 1.5}, "record_every must be"),
     ):
         args: dict[str, object] = {"t_end": T_END, "dt": DT, **kwargs}
         with pytest.raises(ValueError, match=match):

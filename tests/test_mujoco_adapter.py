@@ -125,24 +125,6 @@ def test_capabilities_are_honest(name: str) -> None:
         REGISTRY[name].simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"t_end": 0.0, "dt": DT}, "t_end"),
-        ({"t_end": -1.0, "dt": DT}, "t_end"),
-        ({"t_end": 1e-3, "dt": STICK_SLIP.period_n / 10}, "dt must be in"),
-        ({"t_end": 1e-3, "dt": 0.0}, "dt must be in"),
-        ({"t_end": 1e-3, "dt": DT, "friction": "stribeck"}, "friction must be one of"),
-        ({"t_end": 1e-3, "dt": DT, "profile": "fast"}, "profile must be one of"),
-        ({"t_end": 1e-3, "dt": DT, "record_every": 0}, "record_every"),
-    ],
-)
-@pytest.mark.parametrize("name", VARIANTS)
-def test_bad_input(name: str, kwargs: dict, match: str) -> None:
-    with pytest.raises(ValueError, match=match):
-        REGISTRY[name].simulate(STICK_SLIP, **kwargs)
-
-
 def test_bad_slip_check() -> None:
     with pytest.raises(ValueError, match="slip_check must be one of"):
         MujocoJoint(slip_check="late")

@@ -186,23 +186,6 @@ def test_capabilities_are_honest() -> None:
         ENGINE.simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"dt": STICK_SLIP.period_n / 10}, "dt must be in"),
-        ({"t_end": 0.0}, "t_end must be"),
-        ({"t_end": -1.0}, "t_end must be"),
-        ({"friction": "coulomb"}, "friction must be one of"),
-        ({"profile": "fast"}, "profile must be one of"),
-        ({"record_every": 0}, "record_every must be"),
-    ],
-)
-def test_bad_input(kwargs: dict[str, object], match: str) -> None:
-    args: dict[str, object] = {"t_end": 1e-3, "dt": DT, **kwargs}
-    with pytest.raises(ValueError, match=match):
-        ENGINE.simulate(STICK_SLIP, **args)  # type: ignore[arg-type]
-
-
 def test_bad_switch_check() -> None:
     with pytest.raises(ValueError, match="switch_check must be one of"):
         PymunkEngine(switch_check="late")
