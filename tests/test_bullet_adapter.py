@@ -11,8 +11,14 @@ import sys
 
 import numpy as np
 import pytest
+from engine_cases import (
+    CONTINUOUS_STICK,
+    REVERSAL,
+    STICK_SLIP,
+    event_kinds,
+    max_error_xs,
+)
 
-from compare.events import extract_events
 from engines.bullet_adapter import BulletEngine, build_model
 from reference import Scenario, Trajectory
 from reference.solver import solve
@@ -21,32 +27,14 @@ pybullet = pytest.importorskip("pybullet")
 
 DT = 1e-5
 ENGINE = BulletEngine()
-#: The issue's stick-slip case (wiper m, k, mu_s, P).
-STICK_SLIP = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
 #: The same with one coefficient (eta = 1): the engine's own friction is then the
 #: paper's law, no switch involved.
 ONE_COEFFICIENT = Scenario.from_dimensionless(3.0, 0.5, 1.0)
-#: Continuous sticking: alpha (1 - Omega^2) = 0.43 < eta, inside eq. (8)'s region.
-CONTINUOUS_STICK = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
-#: Two reversals where the force needed to stick is 0.74 and 0.70 F_s, between eta = 0.5
-#: and 1: the paper's law slides on (eq. 15); "mu_s at every stop" would stick there.
-REVERSAL = Scenario.from_dimensionless(2.0, 0.5, 0.5)
 #: Relative speed under which a sample is at rest, as a fraction of the speed scale
 #: max(A omega_b, x_s omega). Bullet's stick leaves the relative velocity at rounding
 #: level (measured 1.7e-18 of the scale); a slide sample is at least one step of friction
 #: deceleration away (measured 1.5e-3 of the scale).
 REST_FRACTION = 1e-9
-
-
-def _error(scenario: Scenario, traj: Trajectory) -> float:
-    """max |x - x_ref| / x_s against the exact solution at the run's samples."""
-    ref = solve(scenario, float(traj.t[-1])).sample(traj.t)
-    return float(np.max(np.abs(traj.x - ref.x)) / scenario.x_s)
-
-
-def _kinds(traj: Trajectory) -> list[str]:
-    """Event kinds of a run, from the harness's own event extraction."""
-    return [e.kind for e in extract_events(traj)]
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +52,7 @@ def test_stick_slip_accuracy(
     """Issue 3's bar is 0.01 x_s; measured 1.22e-3 (default) and 1.32e-3 x_s (tuned). The
     switch's first-order error dominates (one coefficient errs 1.2e-5 x_s, below); the
     default's drag happens to cancel a little of it. Asserted to 10 % of the measurement."""
-    err = _error(STICK_SLIP, stick_slip[profile])
+    err = max_error_xs(STICK_SLIP, stick_slip[profile])
     assert 0.9 * measured < err < 1.1 * measured, f"max |x - x_ref| = {err:.3g} x_s"
 
 
@@ -72,7 +60,7 @@ def test_stick_slip_error_is_first_order_in_dt(stick_slip: dict[str, Trajectory]
     """dt = 1e-4 (386 steps): measured 1.94e-2 x_s, 14.7x the 1e-5 figure (first order,
     the transition steps' share growing with dt). Bars: 10x to 20x."""
     coarse = ENGINE.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=10 * DT)
-    ratio = _error(STICK_SLIP, coarse) / _error(STICK_SLIP, stick_slip["tuned"])
+    ratio = max_error_xs(STICK_SLIP, coarse) / max_error_xs(STICK_SLIP, stick_slip["tuned"])
     assert 10 < ratio < 20, ratio
 
 
@@ -80,7 +68,7 @@ def test_stick_slip_error_is_first_order_in_dt(stick_slip: dict[str, Trajectory]
 def test_stick_slip_events_kind_for_kind(stick_slip: dict[str, Trajectory], profile: str) -> None:
     traj = stick_slip[profile]
     sol = solve(STICK_SLIP, float(traj.t[-1]))
-    assert _kinds(traj) == [e.kind for e in sol.events]
+    assert event_kinds(traj) == [e.kind for e in sol.events]
 
 
 def test_plate_tracks_the_prescribed_motion(stick_slip: dict[str, Trajectory]) -> None:
@@ -119,8 +107,8 @@ def test_one_coefficient_matches_the_reference(profile: str) -> None:
     s = ONE_COEFFICIENT
     traj = ENGINE.simulate(s, t_end=2 * s.period_b, dt=DT, friction="kinetic", profile=profile)
     bar = {"default": 5.6e-4, "tuned": 1.3e-5}[profile]
-    assert _error(s, traj) < bar
-    assert _kinds(traj) == [e.kind for e in solve(s, float(traj.t[-1])).events]
+    assert max_error_xs(s, traj) < bar
+    assert event_kinds(traj) == [e.kind for e in solve(s, float(traj.t[-1])).events]
 
 
 def test_default_damping_decays_a_free_oscillation() -> None:
@@ -160,8 +148,8 @@ def test_reversal_follows_the_papers_law() -> None:
     f = np.abs(s.stiffness * np.array([e.x for e in reversals]) + s.mass * a_b) / s.F_s
     assert len(f) > 0 and np.all((s.eta < f) & (f < 1)), f"the case must distinguish: {f}"
     traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
-    assert _kinds(traj) == [e.kind for e in sol.events]
-    assert _error(s, traj) < 1e-3
+    assert event_kinds(traj) == [e.kind for e in sol.events]
+    assert max_error_xs(s, traj) < 1e-3
 
 
 def _public_loop(steps: int, plate_mu: float, block_mu: float) -> tuple[list[float], list[float]]:

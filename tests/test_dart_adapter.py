@@ -9,8 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from engine_cases import (
+    CONTINUOUS_STICK,
+    REVERSAL,
+    STICK_SLIP,
+    event_kinds,
+    max_error_xs,
+)
 
-from compare.events import extract_events, segment
+from compare.events import segment
 from engines.dart_adapter import BLOCK_SIZE, DartEngine, build_model
 from reference import STICK, Scenario, Trajectory
 from reference.solver import solve
@@ -19,31 +26,11 @@ dart = pytest.importorskip("dartpy")
 
 DT = 1e-5
 ENGINE = DartEngine()
-#: The issue's stick-slip case (wiper m, k, mu_s, P).
-STICK_SLIP = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
-#: Continuous sticking: alpha (1 - Omega^2) = 0.43 < eta, inside eq. (8)'s region.
-CONTINUOUS_STICK = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
-#: Two reversals where the force needed to stick is 0.74 and 0.70 F_s, between eta = 0.5
-#: and 1: the paper's law slides on (eq. 15); "mu_s at every stop" would stick there.
-REVERSAL = Scenario.from_dimensionless(2.0, 0.5, 0.5)
 #: Relative speed under which a sample is at rest, as a fraction of A omega_b. DART's
 #: stick leaves the relative velocity exactly 0 (the plate's velocity is the commanded
 #: secant, the LCP holds the block to it); a slide sample is at least one step of
 #: friction deceleration away (measured >= 9e-4 of the scale).
 REST_FRACTION = 1e-9
-
-
-def _reference(scenario: Scenario, traj: Trajectory) -> Trajectory:
-    return solve(scenario, float(traj.t[-1])).sample(traj.t)
-
-
-def _error(scenario: Scenario, traj: Trajectory) -> float:
-    return float(np.max(np.abs(traj.x - _reference(scenario, traj).x)) / scenario.x_s)
-
-
-def _kinds(traj: Trajectory) -> list[str]:
-    """Event kinds of a run, from the harness's own event extraction."""
-    return [e.kind for e in extract_events(traj)]
 
 
 def _sliding(traj: Trajectory) -> np.ndarray:
@@ -65,13 +52,13 @@ def runs() -> dict[str, Trajectory]:
 def test_stick_slip_accuracy(runs: dict[str, Trajectory]) -> None:
     """Issue's bar 0.01 x_s; measured 1.32e-3 x_s (first order in dt: 1.9e-2 at 1e-4),
     the same as pymunk's. The band is the measurement with 15 % headroom either way."""
-    err = _error(STICK_SLIP, runs["tuned"])
+    err = max_error_xs(STICK_SLIP, runs["tuned"])
     assert 1.1e-3 < err < 1.5e-3, f"max |x - x_ref| = {err:.3g} x_s"
 
 
 def test_stick_slip_events_kind_for_kind(runs: dict[str, Trajectory]) -> None:
     sol = solve(STICK_SLIP, float(runs["tuned"].t[-1]))
-    assert _kinds(runs["tuned"]) == [e.kind for e in sol.events]
+    assert event_kinds(runs["tuned"]) == [e.kind for e in sol.events]
 
 
 @pytest.mark.parametrize("profile", ["tuned", "default"])
@@ -135,8 +122,8 @@ def test_wiper_stick_phases() -> None:
     traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
     sol = solve(s, float(traj.t[-1]))
     assert len(segment(traj).runs(STICK)) == sum(p.kind == "stick" for p in sol.phases)
-    assert _kinds(traj) == [e.kind for e in sol.events]
-    assert _error(s, traj) < 8.5e-3
+    assert event_kinds(traj) == [e.kind for e in sol.events]
+    assert max_error_xs(s, traj) < 8.5e-3
 
 
 def test_reversal_follows_the_papers_law() -> None:
@@ -146,8 +133,8 @@ def test_reversal_follows_the_papers_law() -> None:
     sol = solve(s, s.period_b + 10 * DT)
     assert any(e.kind == "reversal" for e in sol.events)
     traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
-    assert _kinds(traj) == [e.kind for e in sol.events]
-    err = _error(s, traj)
+    assert event_kinds(traj) == [e.kind for e in sol.events]
+    err = max_error_xs(s, traj)
     assert err < 1e-3, f"{err:.3g} x_s"
 
 
@@ -155,7 +142,10 @@ def test_default_profile_is_measured_and_worse(runs: dict[str, Trajectory]) -> N
     """The default profile uses DART's joint spring, integrated implicitly (numerical
     damping k dt / (2 m omega_n) = 3e-3): measured 2.39e-2 x_s against 1.32e-3 (18x).
     The bar is the measurement with 15 % headroom and a factor 10 between the two."""
-    default, tuned = _error(STICK_SLIP, runs["default"]), _error(STICK_SLIP, runs["tuned"])
+    default, tuned = (
+        max_error_xs(STICK_SLIP, runs["default"]),
+        max_error_xs(STICK_SLIP, runs["tuned"]),
+    )
     print(f"dart error [x_s]: default {default:.3g}, tuned {tuned:.3g}")
     assert 2.0e-2 < default < 2.8e-2
     assert default > 10 * tuned

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from engine_cases import CONTINUOUS_STICK, STICK_SLIP
 
 from compare.events import extract_events
 from engines import REGISTRY
@@ -19,8 +20,6 @@ from engines.drake_adapter import ContinuousSettings, DrakeContinuous
 from reference import Scenario, Trajectory, solve
 
 DT = 1e-5
-STICK_SLIP = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
-STICKING = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
 
 
 def _reference_scenario(s: Scenario, mode: str) -> Scenario:
@@ -95,7 +94,7 @@ def test_stribeck_stick_is_a_creep(stiction_tolerance: float) -> None:
     profile, 28 s of run time, not repeated here): the creep is linear in v_s, oscillates
     with the friction and does not accumulate (end of period ~1e-6 .. 1e-9 x_s).
     """
-    s, t_end = STICKING, STICKING.period_b
+    s, t_end = CONTINUOUS_STICK, CONTINUOUS_STICK.period_b
     engine = DrakeContinuous(ContinuousSettings(stiction_tolerance, "runge_kutta3", 1e-7))
     traj = engine.simulate(s, t_end=t_end, dt=DT)
     assert traj.ok, traj.message
@@ -113,7 +112,7 @@ def test_stribeck_stick_is_a_creep(stiction_tolerance: float) -> None:
 
 @pytest.mark.parametrize("profile", ["tuned", "default"])
 def test_discrete_sticking_creep(profile: str) -> None:
-    s = STICKING
+    s = CONTINUOUS_STICK
     traj = REGISTRY["drake-discrete"].simulate(
         s, t_end=20 * s.period_b, dt=DT, friction="static", profile=profile
     )

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from engine_cases import CONTINUOUS_STICK, STICK_SLIP
 
 from compare.events import extract_events
 from engines import REGISTRY
@@ -16,8 +17,6 @@ from engines.mujoco_adapter import MujocoJoint
 from reference import Scenario, solve
 
 DT = 1e-5
-STICK_SLIP = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
-STICKING = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
 VARIANTS = ("mujoco-joint", "mujoco-contact")
 
 
@@ -48,7 +47,7 @@ def test_stick_slip_case(name: str, profile: str) -> None:
 @pytest.mark.parametrize("name", VARIANTS)
 @pytest.mark.parametrize("profile", ["tuned", "default"])
 def test_continuous_sticking_creep(name: str, profile: str) -> None:
-    s = STICKING
+    s = CONTINUOUS_STICK
     traj = REGISTRY[name].simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile)
     assert traj.ok, traj.message
     creep = float(np.max(np.abs(traj.x - s.plate_position(traj.t))) / s.x_s)

@@ -10,8 +10,15 @@ import math
 
 import numpy as np
 import pytest
+from engine_cases import (
+    CONTINUOUS_STICK,
+    REVERSAL,
+    STICK_SLIP,
+    event_kinds,
+    reference_at,
+)
 
-from compare.events import extract_events, segment
+from compare.events import segment
 from engines.pymunk_adapter import PymunkEngine, build_model
 from reference import STICK, Scenario, Trajectory
 from reference.solver import solve
@@ -21,13 +28,6 @@ pytest.importorskip("pymunk")
 DT = 1e-5
 ENGINE = PymunkEngine()
 VELOCITY_CHECK = PymunkEngine(switch_check="velocity")
-#: The issue's stick-slip case (wiper m, k, mu_s, P).
-STICK_SLIP = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
-#: Continuous sticking: alpha (1 - Omega^2) = 0.43 < eta, inside eq. (8)'s region.
-CONTINUOUS_STICK = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
-#: Two reversals where the force needed to stick is 0.74 and 0.70 F_s, between eta = 0.5
-#: and 1: the paper's law slides on (eq. 15); "mu_s at every stop" would stick there.
-REVERSAL = Scenario.from_dimensionless(2.0, 0.5, 0.5)
 
 #: Relative speed under which a pymunk sample is at rest (for the friction check), as a
 #: fraction of the speed scale max(A omega_b, x_s omega). Chipmunk's stick leaves the
@@ -37,15 +37,6 @@ REVERSAL = Scenario.from_dimensionless(2.0, 0.5, 0.5)
 REST_FRACTION = 1e-9
 
 
-def _reference(scenario: Scenario, traj: Trajectory) -> Trajectory:
-    return solve(scenario, float(traj.t[-1])).sample(traj.t)
-
-
-def _kinds(traj: Trajectory) -> list[str]:
-    """Event kinds of a run, from the harness's own event extraction."""
-    return [e.kind for e in extract_events(traj)]
-
-
 @pytest.fixture(scope="module")
 def stick_slip() -> Trajectory:
     return ENGINE.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT)
@@ -53,14 +44,14 @@ def stick_slip() -> Trajectory:
 
 def test_stick_slip_accuracy(stick_slip: Trajectory) -> None:
     """Issue 3's bar, 0.01 x_s; measured 1.3e-3 x_s (first order in dt)."""
-    ref = _reference(STICK_SLIP, stick_slip)
+    ref = reference_at(STICK_SLIP, stick_slip)
     err = np.max(np.abs(stick_slip.x - ref.x)) / STICK_SLIP.x_s
     assert err < 0.01, f"max |x - x_ref| = {err:.3g} x_s"
 
 
 def test_stick_slip_events_kind_for_kind(stick_slip: Trajectory) -> None:
     sol = solve(STICK_SLIP, float(stick_slip.t[-1]))
-    assert _kinds(stick_slip) == [e.kind for e in sol.events]
+    assert event_kinds(stick_slip) == [e.kind for e in sol.events]
 
 
 def test_friction_and_normal_forces(stick_slip: Trajectory) -> None:
@@ -118,14 +109,14 @@ def test_reversal_follows_the_papers_law() -> None:
     for engine, matches in ((ENGINE, True), (VELOCITY_CHECK, False)):
         traj = engine.simulate(s, t_end=s.period_b, dt=DT)
         err = np.max(np.abs(traj.x - sol.sample(traj.t).x)) / s.x_s
-        assert (_kinds(traj) == kinds) is matches, engine.switch_check
+        assert (event_kinds(traj) == kinds) is matches, engine.switch_check
         assert (err < 0.01) if matches else (err > 0.05), f"{engine.switch_check}: {err:.3g}"
 
 
 def test_predictive_check_beats_velocity_test(stick_slip: Trajectory) -> None:
     """DESIGN's note (3-15x): measured 3.4x on the stick-slip case at dt = 1e-5
     (1.3e-3 against 4.5e-3 x_s); the bar is a factor 2."""
-    ref = _reference(STICK_SLIP, stick_slip)
+    ref = reference_at(STICK_SLIP, stick_slip)
     plain = VELOCITY_CHECK.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT)
     err_predictive = np.max(np.abs(stick_slip.x - ref.x))
     err_velocity = np.max(np.abs(plain.x - ref.x))
@@ -143,7 +134,7 @@ def test_default_profile_is_measured_and_worse() -> None:
     numbers = {}
     for profile in ("default", "tuned"):
         traj = ENGINE.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT, profile=profile)
-        ref = _reference(STICK_SLIP, traj)
+        ref = reference_at(STICK_SLIP, traj)
         stick = ENGINE.simulate(
             CONTINUOUS_STICK, t_end=20 * CONTINUOUS_STICK.period_b, dt=DT, profile=profile
         )
