@@ -189,3 +189,23 @@ def test_atlas_reproduces_fig_4(eta):
         assert not verdicts.loc[~in_4, "bistable"].any()
     # every region that exists is mostly decided within 50 periods
     assert (verdicts["verdict"] == "undecided").mean() < 0.05
+
+
+def test_region_3_slides_for_good_next_to_the_pole_of_g0():
+    """A finding of the 200 x 200 atlas at eta = 0.2: on the column 1/Omega = 3.015, next
+    to g0's pole at 1/Omega = 3 (eq. 20 degenerates at odd integers), cells with alpha
+    from 12.9 up to 20 lie in region 3 (alpha < g0 = 25.4), yet every start settles into
+    continuous sliding. The cycle is not the symmetric one of eqs. 18-21 (one reversal
+    per half period), which g0 rules out: it reverses three times per half period. The
+    atlas marks these cells as contradicting the partition, as it should."""
+    Omega = 1 / 3.015151515151515
+    s = Scenario.from_dimensionless(16.0, Omega, 0.2)
+    assert region(Omega, 16.0, 0.2) == 3 and not SlidingCycle.of(s).exists
+    lt = long_term(s)
+    assert (lt.regime, lt.period_multiple) == ("slide", 1)
+    start = (lt.settled_after + 2) * s.period_b
+    sol = solve(s, start + s.period_b)
+    kinds = [e.kind for e in sol.events if e.t > start]
+    assert kinds == ["reversal"] * 6
+    verdict = cell_verdicts(pd.DataFrame(reference_rows(0.2, [(0, 0, Omega, 16.0)], periods=50)))
+    assert verdict["verdict"].item() == "contradicts"
