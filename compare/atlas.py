@@ -49,6 +49,7 @@ __all__ = [
     "engine_rows",
     "initial_state",
     "reference_rows",
+    "result_columns",
     "summarize_atlas",
 ]
 
@@ -219,12 +220,13 @@ def _state_rows(
             head
             | {"state": state, "x0": x / scenario.x_s, "v0": v / (scenario.x_s * scenario.omega_n)}
             | config
-            | _result(lt, error, time.perf_counter() - start)
+            | result_columns(lt, error, time.perf_counter() - start)
         )
     return rows
 
 
-def _result(lt: LongTerm | None, error: str, wall: float) -> dict[str, Any]:
+def result_columns(lt: LongTerm | None, error: str, wall: float) -> dict[str, Any]:
+    """The result columns of a row: ``lt``'s, or regime ``"failed"`` with ``error``."""
     if lt is None:
         return {"regime": "failed", "period_multiple": 0, "settled_after": -1,
                 "stick_fraction": math.nan, "settled_by": "", "error": error,

@@ -43,6 +43,7 @@ from .atlas import (
     EngineConfig,
     engine_rows,
     reference_rows,
+    result_columns,
 )
 from .runner import InputError, OutputError, prepare_outputs
 
@@ -195,13 +196,7 @@ def failed_rows(task: Task, sweep: Sweep, error: str) -> list[dict[str, Any]]:
             "x0": np.nan,
             "v0": np.nan,
             **config,
-            "regime": "failed",
-            "period_multiple": 0,
-            "settled_after": -1,
-            "stick_fraction": np.nan,
-            "settled_by": "",
-            "error": error,
-            "wall_time": np.nan,
+            **result_columns(None, error, np.nan),
         }
         for i, j, o, a in task.cells
         for state in sweep.states
