@@ -229,13 +229,14 @@ def result_columns(lt: LongTerm | None, error: str, wall: float) -> dict[str, An
     """The result columns of a row: ``lt``'s, or regime ``"failed"`` with ``error``."""
     if lt is None:
         return {"regime": "failed", "period_multiple": 0, "settled_after": -1,
-                "stick_fraction": math.nan, "settled_by": "", "error": error,
-                "wall_time": wall}  # fmt: skip
+                "stick_fraction": math.nan, "reversals_per_period": math.nan,
+                "settled_by": "", "error": error, "wall_time": wall}  # fmt: skip
     return {
         "regime": lt.regime,
         "period_multiple": lt.period_multiple,
         "settled_after": lt.settled_after,
         "stick_fraction": lt.stick_fraction,
+        "reversals_per_period": lt.reversals_per_period,
         "settled_by": lt.settled_by,
         "error": "",
         "wall_time": wall,
@@ -289,7 +290,9 @@ def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
     Sections are the run's (x, v) at t = k T_b, interpolated linearly between samples
     (O(dt^2) for x); stick time per period is the share of its samples that the
     segmentation (`compare.events.segment`) calls sticking, so a period stuck throughout
-    counts exactly one period. Tolerances are `ENGINE_TOL`.
+    counts exactly one period; sticks begun and reversals (a slide sample followed by one
+    of the opposite direction) are counted per period from the same segmentation.
+    Tolerances are `ENGINE_TOL`.
     """
     s = traj.scenario
     period = s.period_b
@@ -301,15 +304,20 @@ def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
         [np.interp(times, traj.t, traj.x) / s.x_s,
          np.interp(times, traj.t, traj.v) / (s.x_s * s.omega_n)]
     )  # fmt: skip
-    stuck = segment(traj).codes == STICK
+    codes = segment(traj).codes.astype(np.int64)
+    stuck = codes == STICK
     which = np.minimum((traj.t / period + 1e-9).astype(np.int64), n)  # period of each sample
+
+    def per_period(at: NDArray[np.intp]) -> NDArray[np.int64]:
+        return np.bincount(which[at], minlength=n + 1)[:n]
+
     samples = np.bincount(which, minlength=n + 1)[:n]
     stick_samples = np.bincount(which, weights=stuck, minlength=n + 1)[:n]
-    begins = np.flatnonzero(stuck[1:] & ~stuck[:-1]) + 1
-    stick_starts = np.bincount(which[begins], minlength=n + 1)[:n]
     stick_time = stick_samples / np.maximum(samples, 1) * (2.0 * np.pi / s.Omega)
+    stick_starts = per_period(np.flatnonzero(stuck[1:] & ~stuck[:-1]) + 1)
+    reversals = per_period(np.flatnonzero(codes[1:] * codes[:-1] == -1) + 1)  # slide to slide
     return classify_sections(
-        s, sections, stick_time, stick_starts,
+        s, sections, stick_time, stick_starts, reversals=reversals,
         max_multiple=max_multiple, tol=ENGINE_TOL, tol_extrap=ENGINE_TOL,
     )  # fmt: skip
 

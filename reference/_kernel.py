@@ -337,12 +337,14 @@ def settle(
     sections,
     stick_time,
     stick_starts,
+    reversals,
 ):
     """Follow the motion surface period by surface period until it settles (Poincare map).
 
     Writes the state (xi, xi') at tau0 + n T_b into ``sections[n]`` (shape (N + 1, 2)),
-    the time spent sticking during period n into ``stick_time[n]`` and the number of
-    sticks begun in it into ``stick_starts[n]``, and after each period asks `find_orbit`
+    the time spent sticking during period n into ``stick_time[n]``, the number of
+    sticks begun in it into ``stick_starts[n]`` and of reversals (a slide turning into the
+    opposite slide) into ``reversals[n]``, and after each period asks `find_orbit`
     whether the sections have settled; stops at the first orbit or after N periods.
     Keeps O(1) memory whatever the number of events.
 
@@ -370,6 +372,7 @@ def settle(
         t_next = t_sec + period
         stuck = 0.0
         starts = 0
+        turns = 0
         t_from = t_sec
         while True:
             status, tau_e, k, xi, v, lm = next_transition(
@@ -383,12 +386,15 @@ def settle(
             if tau_e == math.inf:
                 break
             from_rest = kind == STICK or k != STICK
+            if kind != STICK and k != STICK:
+                turns += 1
             kind, tau_s, xi_s, v_s, lam = k, tau_e, xi, v, lm
             if kind == STICK:
                 starts += 1
             t_from = tau_e
         stick_time[n] = stuck
         stick_starts[n] = starts
+        reversals[n] = turns
     return 0, n_periods, 0, -1, NOT_SETTLED
 
 

@@ -43,6 +43,10 @@ class LongTerm:
         Fraction of the orbit spent sticking (of the last period when not settled).
     settled_by : {"repeat", "contraction", ""}
         How the orbit was established (see `long_term`); empty when not settled.
+    reversals_per_period : float
+        Reversals (a slide turning into the opposite slide, eq. 15) per surface period in
+        the orbit (in the last period when not settled; NaN when not recorded). The
+        symmetric sliding cycle of eqs. 18-21 has 2.
     sections : ndarray, shape (n + 1, 2)
         Dimensionless state (x / x_s, x' / (x_s omega)) at t0 + n T_b, for the n periods
         followed.
@@ -53,6 +57,7 @@ class LongTerm:
     settled_after: int
     stick_fraction: float
     settled_by: str
+    reversals_per_period: float
     sections: NDArray[np.float64]
 
 
@@ -115,6 +120,7 @@ def long_term(
     sections = np.empty((max_periods + 1, 2))
     stick_time = np.zeros(max_periods)
     stick_starts = np.zeros(max_periods, dtype=np.int64)
+    reversals = np.zeros(max_periods, dtype=np.int64)
     scale = 1.0 + scenario.alpha
     status, n, p, start, how = _kernel.settle(
         scenario.alpha,
@@ -132,10 +138,13 @@ def long_term(
         sections,
         stick_time,
         stick_starts,
+        reversals,
     )
     if status != 0:
         raise RuntimeError(f"slide end not found while following {scenario!r}")
-    return _long_term(scenario, sections[: n + 1], stick_time, stick_starts, p, start, how)
+    return _long_term(
+        scenario, sections[: n + 1], stick_time, stick_starts, reversals, p, start, how
+    )
 
 
 def classify_sections(
@@ -144,6 +153,7 @@ def classify_sections(
     stick_time: ArrayLike,
     stick_starts: ArrayLike,
     *,
+    reversals: ArrayLike | None = None,
     max_multiple: int = 8,
     tol: float = 1e-9,
     tol_extrap: float = 1e-6,
@@ -159,6 +169,8 @@ def classify_sections(
         Time spent sticking during each period [tau units, omega t].
     stick_starts : array_like, shape (n,)
         Sticks begun during each period.
+    reversals : array_like, shape (n,), optional
+        Reversals during each period (``reversals_per_period`` is NaN without them).
     max_multiple, tol, tol_extrap
         As for `long_term`; a sampled run needs tolerances above its own error.
 
@@ -174,16 +186,17 @@ def classify_sections(
     stuck = np.asarray(stick_time, dtype=float)
     starts = np.ascontiguousarray(stick_starts, dtype=np.int64)
     n = len(stuck)
-    if sec.shape != (n + 1, 2) or starts.shape != (n,) or n < 1:
+    turns = np.full(n, np.nan) if reversals is None else np.asarray(reversals, dtype=float)
+    if sec.shape != (n + 1, 2) or starts.shape != (n,) or turns.shape != (n,) or n < 1:
         raise ValueError(
-            "sections must have shape (n + 1, 2) and stick_time, stick_starts shape (n,), "
-            f"n >= 1; got {sec.shape}, {stuck.shape}, {starts.shape}"
+            "sections must have shape (n + 1, 2) and stick_time, stick_starts, reversals "
+            f"shape (n,), n >= 1; got {sec.shape}, {stuck.shape}, {starts.shape}, {turns.shape}"
         )
     scale = 1.0 + scenario.alpha
     p, start, how = _kernel.find_orbit(
         sec, starts, n, max_multiple, tol * scale, tol_extrap * scale
     )
-    return _long_term(scenario, sec, stuck, starts, p, start, how)
+    return _long_term(scenario, sec, stuck, starts, turns, p, start, how)
 
 
 def _long_term(
@@ -191,6 +204,7 @@ def _long_term(
     sections: NDArray[np.float64],
     stick_time: NDArray[np.float64],
     stick_starts: NDArray[np.int64],
+    reversals: NDArray[np.int64] | NDArray[np.float64],
     p: int,
     start: int,
     how: int,
@@ -201,13 +215,14 @@ def _long_term(
     period_time = 2.0 * np.pi / scenario.Omega
     if how == _kernel.NOT_SETTLED:
         frac = float(stick_time[n - 1] / period_time)
-        return LongTerm("not settled", 0, -1, frac, "", sections)
+        return LongTerm("not settled", 0, -1, frac, "", float(reversals[n - 1]), sections)
     tail = slice(n - p, n)
     frac = float(stick_time[tail].sum() / (p * period_time))
+    turns = float(reversals[tail].sum() / p)
     if frac >= 1.0 - 1e-12 and not stick_starts[tail].any():
         regime = "stick"
     elif frac == 0.0:
         regime = "slide"
     else:
         regime = "stick-slip"
-    return LongTerm(regime, p, start, frac, SETTLED_BY[how - 1], sections)
+    return LongTerm(regime, p, start, frac, SETTLED_BY[how - 1], turns, sections)

@@ -97,9 +97,11 @@ def test_sampled_classifier_agrees_with_the_exact_one(alpha, Omega, eta, state, 
     periods = 12
     t = np.linspace(0.0, periods * s.period_b, periods * 4000 + 1)
     traj = solve(s, t[-1], x0=x0, v0=v0).sample(t)
-    assert long_term(s, x0=x0, v0=v0).regime == regime
+    exact = long_term(s, x0=x0, v0=v0)
+    assert exact.regime == regime
     lt = engine_long_term(traj)
     assert (lt.regime, lt.period_multiple) == (regime, 1)
+    assert lt.reversals_per_period == exact.reversals_per_period
 
 
 def test_engine_rows_run_the_real_engine():
@@ -202,10 +204,11 @@ def test_region_3_slides_for_good_next_to_the_pole_of_g0():
     s = Scenario.from_dimensionless(16.0, Omega, 0.2)
     assert region(Omega, 16.0, 0.2) == 3 and not SlidingCycle.of(s).exists
     lt = long_term(s)
-    assert (lt.regime, lt.period_multiple) == ("slide", 1)
+    assert (lt.regime, lt.period_multiple, lt.reversals_per_period) == ("slide", 1, 6.0)
     start = (lt.settled_after + 2) * s.period_b
     sol = solve(s, start + s.period_b)
     kinds = [e.kind for e in sol.events if e.t > start]
     assert kinds == ["reversal"] * 6
-    verdict = cell_verdicts(pd.DataFrame(reference_rows(0.2, [(0, 0, Omega, 16.0)], periods=50)))
-    assert verdict["verdict"].item() == "contradicts"
+    rows = pd.DataFrame(reference_rows(0.2, [(0, 0, Omega, 16.0)], periods=50))
+    assert set(rows["reversals_per_period"]) == {6.0}  # the atlas's rows show it
+    assert cell_verdicts(rows)["verdict"].item() == "contradicts"

@@ -101,6 +101,7 @@ def test_long_term_slide_repeats_on_the_closed_form_cycle():
     s = Scenario.from_dimensionless(8.0, 0.6, 0.5)
     lt = long_term(s, max_periods=400, tol_extrap=1e-300)  # repeats only
     assert (lt.regime, lt.settled_by) == ("slide", "repeat")
+    assert lt.reversals_per_period == 2.0  # one per half period (eqs. 18-21)
     xi, v = _cycle_section(s)
     # 1e-7: sections are declared equal at tol 1e-9 (1 + alpha) per period of a geometric
     # approach; the distance left to the cycle is a small multiple of that
