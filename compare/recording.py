@@ -14,8 +14,12 @@ the paper's units: positions in x_s, velocities in x_s omega, forces in F_s. Per
 
 Long series go in with one `send_columns` call each; the relative velocity and the
 friction, which chatter in an engine's stick, plot with ``aggregation_policy="MinMax"``
-so a zoomed-out view keeps their envelope instead of averaging it to zero. The 2D scene
-is downsampled to at most MAX_FRAMES frames. The default blueprint puts the sources side
+so a zoomed-out view keeps their envelope instead of averaging it to zero. A series longer
+than MAX_CURVE_POINTS keeps, in each of MAX_CURVE_POINTS / 2 consecutive buckets of
+samples, its smallest and its largest sample (`envelope`): every excursion's extreme
+stays, and a suite's recordings stay a few hundred MB instead of gigabytes. Phases and
+events always come from every sample. The 2D scene is downsampled to at most MAX_FRAMES
+frames. The default blueprint puts the sources side
 by side, one column each, with the reference overlaid on every run's plots.
 """
 
@@ -37,12 +41,23 @@ from reference import PHASE_NAMES, Trajectory
 
 from .events import EventLike, default_match_window, extract_events, match_events, segment
 
-__all__ = ["MAX_FRAMES", "REFERENCE", "TIMELINE", "source_label", "write_recording"]
+__all__ = [
+    "MAX_CURVE_POINTS",
+    "MAX_FRAMES",
+    "REFERENCE",
+    "TIMELINE",
+    "envelope",
+    "source_label",
+    "write_recording",
+]
 
 TIMELINE = "sim_time"
 REFERENCE = "reference"
 #: Most frames of the 2D scene: enough to follow a slide, small next to the series.
 MAX_FRAMES = 2000
+#: Points per time series at most: a plot is a few thousand pixels wide, and 20,000 give the
+#: wiper case's ~126 stick-slip cycles per surface period ~160 points each.
+MAX_CURVE_POINTS = 20_000
 #: Points of the drawn spring's zigzag.
 SPRING_POINTS = 24
 
@@ -177,6 +192,33 @@ def _unique(labels: list[str]) -> list[str]:
     return out
 
 
+def envelope(
+    t: NDArray[np.float64], values: NDArray[np.float64], max_points: int = MAX_CURVE_POINTS
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """At most ``max_points`` samples of a series, its min-max envelope: the first and the
+    last sample, and the series cut into ``(max_points - 2) // 2`` runs of consecutive
+    samples, each keeping its smallest and its largest sample, in time order. A series
+    that short already comes back whole.
+
+    Examples
+    --------
+    >>> t = np.arange(8.0)
+    >>> envelope(t, np.array([0.0, 5, 1, 2, -3, 4, 0, 1]), max_points=6)[1]
+    array([ 0.,  5., -3.,  4.,  1.])
+    """
+    n = len(t)
+    if n <= max_points:
+        return t, values
+    buckets = max((max_points - 2) // 2, 1)
+    size = -(-n // buckets)  # ceil: every bucket but the last holds `size` samples
+    padded = np.concatenate([values, np.full(buckets * size - n, values[-1])])
+    rows = padded.reshape(buckets, size)
+    base = np.arange(buckets) * size
+    keep = np.concatenate([[0, n - 1], base + rows.argmin(axis=1), base + rows.argmax(axis=1)])
+    keep = np.unique(np.minimum(keep, n - 1))
+    return t[keep], values[keep]
+
+
 def _series(
     rec: rr.RecordingStream,
     entity: str,
@@ -191,6 +233,7 @@ def _series(
         colors=[color], names=[name], widths=[1.5], aggregation_policy="MinMax" if minmax else None
     )
     rec.log(entity, style, static=True)
+    t, values = envelope(t, values)
     rec.send_columns(
         entity,
         indexes=[rr.TimeColumn(TIMELINE, duration=t)],

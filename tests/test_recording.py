@@ -160,3 +160,35 @@ def test_headless_viewer_renders_every_view(scene, tmp_path: Path) -> None:
     # 3 columns (reference, the run, the failed run's log-only column) + the scenario.
     assert len(state.views) == 7 + 8 + 8 + 1
     assert [(v.name, v.reports) for v in state.views if v.reports] == []
+
+
+def test_long_series_keep_their_envelope(tmp_path: Path) -> None:
+    """A series longer than MAX_CURVE_POINTS is written as its min-max envelope: at most
+    that many points, its first and last sample, and the extreme of every stretch of
+    samples -- the global extremes in particular -- at their own times."""
+    from compare.recording import MAX_CURVE_POINTS
+
+    s = Scenario.wiper()
+    sol = solve(s, s.period_b)
+    t = np.linspace(0.0, s.period_b, 3 * MAX_CURVE_POINTS + 7)
+    reference = sol.sample(t)
+    path = write_recording(tmp_path / "long.rrd", "long", reference, sol.events, [])
+    got_t, vals = _temporal(_columns(path)[f"/{REFERENCE}/x"], "Scalars:scalars")
+    x = np.array([v[0] for v in vals])
+    assert len(got_t) <= MAX_CURVE_POINTS
+    assert got_t[0] == 0.0 and abs(got_t[-1] - t[-1]) <= TIME_TOL
+    assert np.all(np.diff(got_t) > 0)
+    xs = reference.x / s.x_s
+    assert x.max() == xs.max() and x.min() == xs.min()
+    # every recorded point is a sample of the series, at its own time (to rerun's 1 ns)
+    idx = np.searchsorted(t, got_t - TIME_TOL)
+    np.testing.assert_allclose(got_t, t[idx], rtol=0, atol=TIME_TOL)
+    np.testing.assert_array_equal(x, xs[idx])
+    # the extremes of every stretch of consecutive samples the docstring names are kept
+    size = -(-len(t) // ((MAX_CURVE_POINTS - 2) // 2))
+    stretches = [xs[k : k + size] for k in range(0, len(t), size)]
+    assert np.all(np.isin([seg.max() for seg in stretches], x))
+    assert np.all(np.isin([seg.min() for seg in stretches], x))
+    # phases come from every sample: one lane entry per phase of the exact solution
+    states = _temporal(_columns(path)[f"/{REFERENCE}/phase"], "StateChange:state")[0]
+    assert len(states) == len(sol.phases)
