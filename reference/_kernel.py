@@ -248,6 +248,15 @@ def _dist(sections, i, j):
 
 
 @_jit
+def _repeats(sections, n, q, tol):
+    """The last q sections 0..n each lie within ``tol`` of the one q periods earlier."""
+    for j in range(q):
+        if _dist(sections, n - j, n - j - q) > tol:
+            return False
+    return True
+
+
+@_jit
 def find_orbit(sections, stick_starts, n, max_multiple, tol, tol_extrap):
     """Smallest period multiple p of an orbit the sections 0..n have settled onto.
 
@@ -269,12 +278,7 @@ def find_orbit(sections, stick_starts, n, max_multiple, tol, tol_extrap):
     for p in range(1, max_multiple + 1):
         if n - 2 * p + 1 < 0:
             break
-        repeats = True
-        for j in range(p):
-            if _dist(sections, n - j, n - j - p) > tol:
-                repeats = False
-                break
-        if repeats:
+        if _repeats(sections, n, p, tol):
             start = n - p
             while start - p >= 0 and _dist(sections, start, start - p) <= tol:
                 start -= 1
@@ -308,14 +312,7 @@ def _smallest_period(sections, n, p, tol):
     of the one q periods earlier: a spiral onto a period-1 orbit may show its steady
     contraction only at a stride p > 1."""
     for q in range(1, p):
-        if p % q != 0:
-            continue
-        fits = True
-        for j in range(q):
-            if _dist(sections, n - j, n - j - q) > tol:
-                fits = False
-                break
-        if fits:
+        if p % q == 0 and _repeats(sections, n, q, tol):
             return q
     return p
 

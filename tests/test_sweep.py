@@ -106,22 +106,35 @@ ENGINE_ARGS = (
 )  # fmt: skip
 
 
+def _start_engine_sweep(out: Path, *, stderr: int) -> subprocess.Popen[str]:
+    """The CLI running the engine sweep into ``out``, in a session of its own (so that a
+    signal to its group reaches the cluster's workers too)."""
+    return subprocess.Popen(
+        _cli(*ENGINE_ARGS, "--out", str(out)),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=stderr,
+        text=True,
+    )
+
+
+def _wait_for_cells(proc: subprocess.Popen[str], out: Path, count: int) -> Path:
+    """Wait until ``count`` engine cells of the running sweep are on disk; their folder."""
+    engine_dir = out / CELLS_DIR / "source=pymunk_switch_tuned_1e-05"
+    deadline = time.monotonic() + 120
+    while len(list(engine_dir.glob("*.parquet"))) < count and time.monotonic() < deadline:
+        assert proc.poll() is None, "the sweep ended before it could be stopped"
+        time.sleep(0.05)
+    return engine_dir
+
+
 def test_killed_sweep_resumes_to_the_same_table(tmp_path):
     """Kill a running engine sweep (SIGKILL to its whole process group, workers included)
     once some cells are on disk; --resume recomputes only the rest, and the table equals
     an uninterrupted sweep's."""
     out = tmp_path / "killed"
-    proc = subprocess.Popen(
-        _cli(*ENGINE_ARGS, "--out", str(out)),
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    engine_dir = out / CELLS_DIR / "source=pymunk_switch_tuned_1e-05"
-    deadline = time.monotonic() + 120
-    while len(list(engine_dir.glob("*.parquet"))) < 2 and time.monotonic() < deadline:
-        assert proc.poll() is None, "the sweep ended before it could be killed"
-        time.sleep(0.05)
+    proc = _start_engine_sweep(out, stderr=subprocess.DEVNULL)
+    engine_dir = _wait_for_cells(proc, out, 2)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     kept = {p: p.stat().st_mtime_ns for p in (out / CELLS_DIR).glob("*/*.parquet")}
@@ -153,18 +166,8 @@ def test_ctrl_c_stops_the_sweep_and_says_how_to_resume(tmp_path):
     """SIGINT (Ctrl-C) mid-sweep: exit status 130, the finished tasks stay on disk, and the
     message says how to continue; no traceback."""
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen(
-        _cli(*ENGINE_ARGS, "--out", str(out)),
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    engine_dir = out / CELLS_DIR / "source=pymunk_switch_tuned_1e-05"
-    deadline = time.monotonic() + 120
-    while not list(engine_dir.glob("*.parquet")) and time.monotonic() < deadline:
-        assert proc.poll() is None, "the sweep ended before it could be interrupted"
-        time.sleep(0.05)
+    proc = _start_engine_sweep(out, stderr=subprocess.PIPE)
+    engine_dir = _wait_for_cells(proc, out, 1)
     proc.send_signal(signal.SIGINT)
     try:
         _, stderr = proc.communicate(timeout=60)
