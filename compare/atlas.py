@@ -201,10 +201,11 @@ def _state_rows(
     """One row per initial state of ``cell`` that exists, classified by ``classify``; a
     state that raises becomes a row with regime ``"failed"`` and the error."""
     i_omega, i_alpha, omega, alpha = cell
-    scenario = Scenario.from_dimensionless(alpha, omega, eta)
+    scenario = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=eta)
     of_state = classify(scenario)
+    code = int(region(alpha=alpha, Omega=omega, eta=eta))
     head = {"source": source, "i_omega": i_omega, "i_alpha": i_alpha, "Omega": omega,
-            "alpha": alpha, "eta": eta, "region": int(region(omega, alpha, eta))}  # fmt: skip
+            "alpha": alpha, "eta": eta, "region": code}  # fmt: skip
     rows = []
     for state in states:
         x0v0 = initial_state(scenario, state)

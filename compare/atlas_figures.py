@@ -60,8 +60,8 @@ def _curves(ax: Axes, eta: float, omega: Axis, alpha: Axis) -> None:
     om = np.linspace(omega.start, omega.stop, 2000)
     with np.errstate(divide="ignore", invalid="ignore"):
         ax.plot(om, f0(om), "k-", lw=1.4, label="f0 (eq. 9)")
-        ax.plot(om, g0(om, eta), "w-", lw=1.4)  # a white halo: readable on every colour
-        ax.plot(om, g0(om, eta), "k:", lw=1.2, label="g0 (eq. 22)")
+        ax.plot(om, g0(Omega=om, eta=eta), "w-", lw=1.4)  # a white halo: readable on every colour
+        ax.plot(om, g0(Omega=om, eta=eta), "k:", lw=1.2, label="g0 (eq. 22)")
     ax.set_xlim(omega.start, omega.stop)
     ax.set_ylim(alpha.start, alpha.stop)
     ax.set_xscale("log" if omega.log else "linear")

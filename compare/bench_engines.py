@@ -26,7 +26,7 @@ def bench_engines(
     *, periods: float = 20.0, dt: float = 1e-5, modes: tuple[str, ...] = ("kinetic", "switch")
 ) -> list[tuple[str, str, str, float, float]]:
     """(engine, profile, mode, adapter steps/s, bare steps/s) per combination."""
-    s = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
+    s = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
     t_end = periods * s.period_b
     rows = []
     for name, engine in REGISTRY.items():

@@ -24,9 +24,24 @@ __all__ = ["CASES", "BenchRow", "run"]
 #: (name, scenario, surface periods for the solver, surface periods for the peer)
 CASES: tuple[tuple[str, Scenario, float, float], ...] = (
     ("wiper, 100 periods", Scenario.wiper(), 100.0, 0.5),
-    ("stick-slip (0.4, 3, 2/3)", Scenario.from_dimensionless(3.0, 0.4, 2 / 3), 2000.0, 20.0),
-    ("sliding (0.6, 8, 1/2)", Scenario.from_dimensionless(8.0, 0.6, 0.5), 2000.0, 20.0),
-    ("fast plate (5, 200, 0.3)", Scenario.from_dimensionless(200.0, 5.0, 0.3), 20000.0, 200.0),
+    (
+        "stick-slip (0.4, 3, 2/3)",
+        Scenario.from_dimensionless(alpha=3.0, Omega=0.4, eta=2 / 3),
+        2000.0,
+        20.0,
+    ),
+    (
+        "sliding (0.6, 8, 1/2)",
+        Scenario.from_dimensionless(alpha=8.0, Omega=0.6, eta=0.5),
+        2000.0,
+        20.0,
+    ),
+    (
+        "fast plate (5, 200, 0.3)",
+        Scenario.from_dimensionless(alpha=200.0, Omega=5.0, eta=0.3),
+        20000.0,
+        200.0,
+    ),
 )
 PEER_RTOL = 1e-10
 

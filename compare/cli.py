@@ -293,7 +293,7 @@ def _solve_outputs(out: Path) -> tuple[Path, Path]:
 
 def _print_events(spec: SuiteScenario, events: Any, limit: int) -> None:
     s = spec.scenario
-    code = int(region(s.Omega, s.alpha, s.eta))
+    code = int(region(alpha=s.alpha, Omega=s.Omega, eta=s.eta))
     kinds = [e.kind for e in events]
     counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("slip", "stick", "reversal"))
     table = Table(title=f"events of the exact solution ({counts})")

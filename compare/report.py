@@ -125,12 +125,12 @@ def _fig4() -> Figure:
     colors = ["#c6dbef", "#fdd0a2", "#d9d9d9", "#c7e9c0"]
     for i, eta in enumerate((0.85, 0.2)):
         ax = fig.add_subplot(1, 2, i + 1)
-        reg = region(om[None, :], al[:, None], eta)
+        reg = region(alpha=al[:, None], Omega=om[None, :], eta=eta)
         ax.contourf(om, al, reg, levels=[0.5, 1.5, 2.5, 3.5, 4.5], colors=colors)
         ax.plot(om, f0(om), "k", lw=1.2, label="f0 (eq. 9)")
         ax.plot(
             om,
-            np.where(np.isfinite(g0(om, eta)), g0(om, eta), np.nan),
+            np.where(np.isfinite(g0(Omega=om, eta=eta)), g0(Omega=om, eta=eta), np.nan),
             "k--",
             lw=1.2,
             label="g0 (eq. 22)",
@@ -420,7 +420,8 @@ def write_report(
         parts.append(
             f"<h3>{html.escape(spec.name)}</h3><p>{html.escape(spec.description)} "
             f"alpha = {s.alpha:.4g}, Omega = {s.Omega:.4g}, eta = {s.eta:.4g}, region "
-            f"{int(region(s.Omega, s.alpha, s.eta))}, {spec.periods:g} surface periods.</p>"
+            f"{int(region(alpha=s.alpha, Omega=s.Omega, eta=s.eta))}, "
+            f"{spec.periods:g} surface periods.</p>"
         )
         rows = results[results["scenario"] == spec.name] if len(results) else results
         parts.append(_table_html(rows[[c for c in KEY_COLUMNS if c in rows.columns]]))

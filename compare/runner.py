@@ -280,7 +280,7 @@ def _scenario_columns(suite: Suite, spec: SuiteScenario, solve_time: float) -> d
     return {
         "suite": suite.name,
         "scenario": spec.name,
-        "region": int(region(s.Omega, s.alpha, s.eta)),
+        "region": int(region(alpha=s.alpha, Omega=s.Omega, eta=s.eta)),
         **spec.parameters(),
         "t_end": spec.t_end,
         "reference_wall_time": solve_time,

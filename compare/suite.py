@@ -220,9 +220,9 @@ def _scenario(table: Mapping[str, Any], label: str) -> SuiteScenario:
     }
     try:
         scenario = Scenario.from_dimensionless(
-            num["alpha"],
-            num["Omega"],
-            num["eta"],
+            alpha=num["alpha"],
+            Omega=num["Omega"],
+            eta=num["eta"],
             mass=num["mass"],
             stiffness=num["stiffness"],
             mu_s=num["mu_s"],

@@ -82,7 +82,7 @@ class Sweep:
             self.omega.validate()
             self.alpha.validate()
             # every cell has the wiper's block and spring, so one natural period
-            period_n = Scenario.from_dimensionless(1.0, 1.0, self.eta).period_n
+            period_n = Scenario.from_dimensionless(alpha=1.0, Omega=1.0, eta=self.eta).period_n
             dt_max = period_n / MIN_STEPS_PER_NATURAL_PERIOD
             for config in self.engines:
                 config.validate()
@@ -191,7 +191,7 @@ def failed_rows(task: Task, sweep: Sweep, error: str) -> list[dict[str, Any]]:
             "Omega": o,
             "alpha": a,
             "eta": sweep.eta,
-            "region": int(region(o, a, sweep.eta)),
+            "region": int(region(alpha=a, Omega=o, eta=sweep.eta)),
             "state": state,
             "x0": np.nan,
             "v0": np.nan,

@@ -6,7 +6,7 @@ every half period, where the relative velocity vanishes without a stick being po
 
 Examples
 --------
->>> c = SlidingCycle.of(Scenario.from_dimensionless(8.0, 0.6, 0.5))
+>>> c = SlidingCycle.of(Scenario.from_dimensionless(alpha=8.0, Omega=0.6, eta=0.5))
 >>> c.exists
 True
 >>> round(c.phi, 6)
@@ -27,7 +27,7 @@ from .scenario import Scenario
 __all__ = ["SlidingCycle", "sticking_offset_bound"]
 
 
-def sticking_offset_bound(Omega: ArrayLike, alpha: ArrayLike) -> NDArray[np.float64]:
+def sticking_offset_bound(*, alpha: ArrayLike, Omega: ArrayLike) -> NDArray[np.float64]:
     """Largest |lambda| of a sticking cycle x / x_s = alpha sin(Omega tau) + lambda (eq. 17).
 
     The cycles (eq. 16) exist for |lambda| <= 1 - alpha |1 - Omega^2|; a negative bound
@@ -77,7 +77,7 @@ class SlidingCycle:
         if not abs(cos_phi) <= 1.0:
             return cls(alpha, Om, eta, math.nan, False)
         phi = -math.acos(cos_phi)  # sin(phi) <= 0
-        holds = bool(alpha >= g0(Om, eta)) and abs(math.sin(phi)) >= eta / (alpha * Om**2)
+        holds = bool(alpha >= g0(Omega=Om, eta=eta)) and abs(math.sin(phi)) >= eta / (alpha * Om**2)
         return cls(alpha, Om, eta, phi, holds)
 
     @property

@@ -102,9 +102,9 @@ def long_term(
 
     Examples
     --------
-    >>> long_term(Scenario.from_dimensionless(1.2, 0.8, 2 / 3)).regime
+    >>> long_term(Scenario.from_dimensionless(alpha=1.2, Omega=0.8, eta=2 / 3)).regime
     'stick'
-    >>> lt = long_term(Scenario.from_dimensionless(3.0, 0.5, 2 / 3))
+    >>> lt = long_term(Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3))
     >>> lt.regime, lt.period_multiple
     ('stick-slip', 1)
     """
@@ -176,7 +176,7 @@ def classify_sections(
 
     Examples
     --------
-    >>> s = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
+    >>> s = Scenario.from_dimensionless(alpha=1.2, Omega=0.8, eta=2 / 3)
     >>> period = 2 * np.pi / s.Omega
     >>> lt = classify_sections(s, [[0.0, 0.96]] * 4, [period] * 3, [0, 0, 0])
     >>> lt.regime, lt.period_multiple

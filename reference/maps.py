@@ -1,6 +1,8 @@
 """Closed forms of the paper: where sticking and sliding limit cycles can exist.
 
-All functions are vectorised over numpy arrays (scalars in, numpy scalars out).
+All functions are vectorised over numpy arrays (scalars in, numpy scalars out). Their
+dimensionless arguments are keyword-only, in the order alpha, Omega, eta (lam after them),
+so that none can be swapped silently.
 
 Examples
 --------
@@ -8,7 +10,7 @@ Examples
 1.3333333333333333
 >>> round(eta_bar(), 4)
 0.8264
->>> region([0.5, 2.0, 0.5], [1.0, 0.1, 3.0], 0.85).tolist()
+>>> region(alpha=[1.0, 0.1, 3.0], Omega=[0.5, 2.0, 0.5], eta=0.85).tolist()
 [1, 1, 3]
 """
 
@@ -41,7 +43,7 @@ REGION_NAMES = {
 FloatArray = NDArray[np.float64]
 
 
-def f(Omega: ArrayLike, lam: ArrayLike) -> FloatArray:
+def f(*, Omega: ArrayLike, lam: ArrayLike) -> FloatArray:
     """Largest alpha for endless sticking with offset lam: (1 - |lam|) / |1 - Omega^2| (eq. 8).
 
     Infinite at Omega = 1 (resonant locking) and NaN where |lam| >= 1 (no stick at all).
@@ -55,10 +57,10 @@ def f(Omega: ArrayLike, lam: ArrayLike) -> FloatArray:
 def f0(Omega: ArrayLike) -> FloatArray:
     """The boundary of region 1, f0(Omega) = 1 / |1 - Omega^2| (eq. 9): endless sticking
     is possible from some initial state iff alpha < f0."""
-    return f(Omega, 0.0)
+    return f(Omega=Omega, lam=0.0)
 
 
-def omega_c(alpha: ArrayLike, lam: ArrayLike) -> tuple[FloatArray, FloatArray]:
+def omega_c(*, alpha: ArrayLike, lam: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """The band Omega_c1 <= Omega <= Omega_c2 of endless sticking for given alpha, lam (eq. 10).
 
     Omega_c1 = sqrt(1 - (1 - |lam|) / alpha) when alpha > 1 - |lam|, else 0;
@@ -73,7 +75,7 @@ def omega_c(alpha: ArrayLike, lam: ArrayLike) -> tuple[FloatArray, FloatArray]:
     return np.where(bad, np.nan, c1), np.where(bad, np.nan, c2)
 
 
-def g0(Omega: ArrayLike, eta: ArrayLike) -> FloatArray:
+def g0(*, Omega: ArrayLike, eta: ArrayLike) -> FloatArray:
     """Smallest alpha of the symmetric sliding limit cycle (eq. 22).
 
     g0 = (eta / Omega^2) sqrt(1 + Omega^2 (1 - cos(pi/Omega)) / (1 + cos(pi/Omega))).
@@ -97,7 +99,7 @@ def eta_bar() -> float:
     """
 
     def neg_ratio(om: float) -> float:
-        return -float(f0(om) / g0(om, 1.0))
+        return -float(f0(om) / g0(Omega=om, eta=1.0))
 
     grid = np.linspace(0.05, 0.999, 2000)
     start = grid[np.argmin([neg_ratio(o) for o in grid])]
@@ -108,7 +110,7 @@ def eta_bar() -> float:
     return -float(res.fun)
 
 
-def region(Omega: ArrayLike, alpha: ArrayLike, eta: ArrayLike) -> NDArray[np.int8]:
+def region(*, alpha: ArrayLike, Omega: ArrayLike, eta: ArrayLike) -> NDArray[np.int8]:
     """The region of Fig. 4 of each point: 1 stick only, 2 slide only, 3 neither, 4 both.
 
     Sticking limit cycles exist iff alpha < f0(Omega) (eq. 9); the symmetric sliding cycle
@@ -116,7 +118,7 @@ def region(Omega: ArrayLike, alpha: ArrayLike, eta: ArrayLike) -> NDArray[np.int
     """
     alpha = np.asarray(alpha, float)
     stick = alpha < f0(Omega)
-    slide = alpha >= g0(Omega, eta)
+    slide = alpha >= g0(Omega=Omega, eta=eta)
     out = np.full(np.broadcast(stick, slide).shape, 3, dtype=np.int8)
     out[stick & ~slide] = 1
     out[~stick & slide] = 2

@@ -55,7 +55,7 @@ class Scenario:
     >>> s = Scenario.wiper()
     >>> round(s.alpha, 6), round(s.Omega, 6), round(s.eta, 6)
     (111.4, 0.007, 0.666667)
-    >>> round(Scenario.from_dimensionless(3.0, 0.5, 2 / 3).mu_k, 12)
+    >>> round(Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3).mu_k, 12)
     0.4
     """
 
@@ -94,10 +94,10 @@ class Scenario:
     @classmethod
     def from_dimensionless(
         cls,
+        *,
         alpha: float,
         Omega: float,
         eta: float,
-        *,
         mass: float = WIPER["mass"],
         stiffness: float = WIPER["stiffness"],
         mu_s: float = WIPER["mu_s"],
@@ -125,7 +125,7 @@ class Scenario:
     @classmethod
     def wiper(cls) -> Scenario:
         """The paper's wiper-blade example (section 5): alpha = 111.4, Omega = 0.007."""
-        return cls.from_dimensionless(WIPER_ALPHA, WIPER_OMEGA, WIPER_ETA)
+        return cls.from_dimensionless(alpha=WIPER_ALPHA, Omega=WIPER_OMEGA, eta=WIPER_ETA)
 
     def replace(self, **changes: float) -> Scenario:
         """A copy with some fields changed (validated again)."""

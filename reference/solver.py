@@ -240,7 +240,7 @@ def solve(
     --------
     The stick-slip case Omega = 0.5, alpha = 3, eta = 2/3 over two surface periods:
 
-    >>> s = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
+    >>> s = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
     >>> sol = solve(s, 2 * s.period_b)
     >>> [e.kind for e in sol.events]
     ['slip', 'reversal', 'reversal', 'stick', 'slip', 'reversal']

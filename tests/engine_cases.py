@@ -11,12 +11,12 @@ from compare.events import extract_events
 from reference import Scenario, Trajectory, solve
 
 #: The issue's stick-slip case.
-STICK_SLIP = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
+STICK_SLIP = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
 #: Continuous sticking: alpha (1 - Omega^2) = 0.43 < eta, inside eq. (8)'s region.
-CONTINUOUS_STICK = Scenario.from_dimensionless(1.2, 0.8, 2 / 3)
+CONTINUOUS_STICK = Scenario.from_dimensionless(alpha=1.2, Omega=0.8, eta=2 / 3)
 #: Two reversals where the force needed to stick is 0.74 and 0.70 F_s, between eta = 0.5
 #: and 1: the paper's law slides on (eq. 15); "mu_s at every stop" would stick there.
-REVERSAL = Scenario.from_dimensionless(2.0, 0.5, 0.5)
+REVERSAL = Scenario.from_dimensionless(alpha=2.0, Omega=0.5, eta=0.5)
 
 
 def reference_at(scenario: Scenario, traj: Trajectory) -> Trajectory:

@@ -48,12 +48,14 @@ def test_axis_rejects_bad_text(text, match):
 
 
 def test_initial_states():
-    s = Scenario.from_dimensionless(8.0, 0.6, 0.5)  # region 2: the sliding cycle exists
+    s = Scenario.from_dimensionless(
+        alpha=8.0, Omega=0.6, eta=0.5
+    )  # region 2: the sliding cycle exists
     assert initial_state(s, "rest") == (None, None)
     assert initial_state(s, "still") == (0.0, 0.0)
     assert initial_state(s, "stretched") == (2 * s.x_s, 0.0)
     assert initial_state(s, "cycle") == SlidingCycle.of(s).initial_state(s, 0.0)
-    below_g0 = Scenario.from_dimensionless(0.5, 0.6, 0.5)
+    below_g0 = Scenario.from_dimensionless(alpha=0.5, Omega=0.6, eta=0.5)
     assert initial_state(below_g0, "cycle") is None
     with pytest.raises(ValueError, match="initial state must be one of"):
         initial_state(s, "sideways")
@@ -65,17 +67,17 @@ def test_reference_rows_are_long_term_per_state():
     rows = reference_rows(2 / 3, cells, periods=50)
     assert {r["state"] for r in rows} <= set(INITIAL_STATES)
     for r in rows:
-        s = Scenario.from_dimensionless(r["alpha"], r["Omega"], 2 / 3)
+        s = Scenario.from_dimensionless(alpha=r["alpha"], Omega=r["Omega"], eta=2 / 3)
         x0, v0 = initial_state(s, r["state"])  # type: ignore[misc]
         lt = long_term(s, x0=x0, v0=v0, max_periods=50)
         assert (r["regime"], r["period_multiple"]) == (lt.regime, lt.period_multiple)
-        assert r["region"] == region(r["Omega"], r["alpha"], 2 / 3)
+        assert r["region"] == region(alpha=r["alpha"], Omega=r["Omega"], eta=2 / 3)
         assert r["error"] == ""
     # the cycle state runs exactly where the closed-form cycle exists (eqs. 20-21)
     with_cycle = [
         (i, j)
         for i, j, o, a in cells
-        if SlidingCycle.of(Scenario.from_dimensionless(a, o, 2 / 3)).exists
+        if SlidingCycle.of(Scenario.from_dimensionless(alpha=a, Omega=o, eta=2 / 3)).exists
     ]
     assert [(r["i_omega"], r["i_alpha"]) for r in rows if r["state"] == "cycle"] == with_cycle
     assert (0, 0) not in with_cycle and (0, 1) in with_cycle
@@ -92,7 +94,7 @@ def test_reference_rows_are_long_term_per_state():
 def test_sampled_classifier_agrees_with_the_exact_one(alpha, Omega, eta, state, regime):
     """The engine path (sections interpolated from samples, stick time from the
     segmentation) classifies the exact solution's own samples as `long_term` does."""
-    s = Scenario.from_dimensionless(alpha, Omega, eta)
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=Omega, eta=eta)
     x0, v0 = initial_state(s, state)  # type: ignore[misc]
     periods = 12
     t = np.linspace(0.0, periods * s.period_b, periods * 4000 + 1)
@@ -201,8 +203,8 @@ def test_region_3_slides_for_good_next_to_the_pole_of_g0():
     per half period), which g0 rules out: it reverses three times per half period. The
     atlas marks these cells as contradicting the partition, as it should."""
     Omega = 1 / 3.015151515151515
-    s = Scenario.from_dimensionless(16.0, Omega, 0.2)
-    assert region(Omega, 16.0, 0.2) == 3 and not SlidingCycle.of(s).exists
+    s = Scenario.from_dimensionless(alpha=16.0, Omega=Omega, eta=0.2)
+    assert region(alpha=16.0, Omega=Omega, eta=0.2) == 3 and not SlidingCycle.of(s).exists
     lt = long_term(s)
     assert (lt.regime, lt.period_multiple, lt.reversals_per_period) == ("slide", 1, 6.0)
     start = (lt.settled_after + 2) * s.period_b

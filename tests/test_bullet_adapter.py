@@ -29,7 +29,7 @@ DT = 1e-5
 ENGINE = BulletEngine()
 #: The same with one coefficient (eta = 1): the engine's own friction is then the
 #: paper's law, no switch involved.
-ONE_COEFFICIENT = Scenario.from_dimensionless(3.0, 0.5, 1.0)
+ONE_COEFFICIENT = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=1.0)
 #: Relative speed under which a sample is at rest, as a fraction of the speed scale
 #: max(A omega_b, x_s omega). Bullet's stick leaves the relative velocity at rounding
 #: level (measured 1.7e-18 of the scale); a slide sample is at least one step of friction

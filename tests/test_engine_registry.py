@@ -14,7 +14,7 @@ import engines
 from engines import PROFILES, REGISTRY, Engine
 from reference import Scenario, Trajectory
 
-SCENARIO = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
+SCENARIO = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
 T_END = 0.25 * SCENARIO.period_b
 DT = 2e-5
 #: The tolerance where an engine should reproduce a value it was given or

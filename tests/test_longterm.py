@@ -12,7 +12,9 @@ import pytest
 from reference import Scenario
 from reference.longterm import classify_sections, long_term
 
-SCENARIO = Scenario.from_dimensionless(2.0, 1.5, 0.5)  # alpha = 2: tolerances scale by 3
+SCENARIO = Scenario.from_dimensionless(
+    alpha=2.0, Omega=1.5, eta=0.5
+)  # alpha = 2: tolerances scale by 3
 PERIOD = 2 * np.pi / SCENARIO.Omega
 LIMIT = np.array([0.3, -0.7])
 
@@ -88,5 +90,5 @@ def test_long_term_rejects_a_bad_tolerance():
 
 def test_long_term_stops_at_the_first_orbit():
     """From relative rest below f0 the block sticks at once: one period suffices."""
-    lt = long_term(Scenario.from_dimensionless(1.2, 0.8, 2 / 3), max_periods=50)
+    lt = long_term(Scenario.from_dimensionless(alpha=1.2, Omega=0.8, eta=2 / 3), max_periods=50)
     assert (lt.regime, lt.settled_after, len(lt.sections)) == ("stick", 0, 2)

@@ -26,7 +26,7 @@ from compare.metrics import (
 )
 from reference import SLIDE_NEG, SLIDE_POS, STICK, Scenario, Trajectory, solve
 
-SCENARIO = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)
+SCENARIO = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
 TN = SCENARIO.period_n
 #: 2000 samples per natural period: fine enough that a slide (~T_n / 2) has ~1000.
 DT = TN / 2000
@@ -279,11 +279,15 @@ def test_failed_run_gets_every_key() -> None:
 
 @pytest.mark.parametrize(
     "dimensionless",
-    [(3.0, 0.5, 2 / 3), (111.4, 0.007, 2 / 3), (2.0, 0.5, 0.2)],
+    [
+        {"alpha": 3.0, "Omega": 0.5, "eta": 2 / 3},
+        {"alpha": 111.4, "Omega": 0.007, "eta": 2 / 3},
+        {"alpha": 2.0, "Omega": 0.5, "eta": 0.2},
+    ],
     ids=["stick-slip-with-reversals", "wiper", "region-4"],
 )
-def test_reference_against_itself(dimensionless: tuple[float, float, float]) -> None:
-    s = Scenario.from_dimensionless(*dimensionless)
+def test_reference_against_itself(dimensionless: dict[str, float]) -> None:
+    s = Scenario.from_dimensionless(**dimensionless)
     t_end = min(3 * s.period_b, 20 * s.period_n)
     sol = solve(s, t_end)
     dt = s.period_n / 2000

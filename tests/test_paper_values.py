@@ -14,9 +14,9 @@ from reference.maps import g0
     ("alpha", "Omega", "eta"), [(8.0, 0.6, 0.5), (3.0, 2.0, 0.85), (40.0, 0.3, 0.2)]
 )
 def test_solver_started_on_the_sliding_cycle_stays_on_it(alpha, Omega, eta):
-    s = Scenario.from_dimensionless(alpha, Omega, eta)
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=Omega, eta=eta)
     cycle = SlidingCycle.of(s)
-    assert cycle.exists and alpha >= g0(Omega, eta)  # eq. 21 holds
+    assert cycle.exists and alpha >= g0(Omega=Omega, eta=eta)  # eq. 21 holds
     t0 = cycle.start(s) + 0.3 * s.period_b  # mid-slide, so no stick decision at t0
     x0, v0 = cycle.initial_state(s, t0)
     t_end = t0 + 6 * s.period_b
@@ -33,8 +33,8 @@ def test_solver_started_on_the_sliding_cycle_stays_on_it(alpha, Omega, eta):
 
 
 def test_sliding_cycle_absent_below_g0_and_at_odd_inverse_omega():
-    assert not SlidingCycle.of(Scenario.from_dimensionless(1.0, 0.6, 0.5)).exists
-    assert not SlidingCycle.of(Scenario.from_dimensionless(50.0, 1 / 3, 0.5)).exists
+    assert not SlidingCycle.of(Scenario.from_dimensionless(alpha=1.0, Omega=0.6, eta=0.5)).exists
+    assert not SlidingCycle.of(Scenario.from_dimensionless(alpha=50.0, Omega=1 / 3, eta=0.5)).exists
 
 
 def test_wiper_case_has_about_126_stick_slip_cycles_per_period():
@@ -64,7 +64,7 @@ def test_wiper_spectrum_peaks_at_surface_and_natural_frequency():
 
 @pytest.mark.parametrize("alpha", [0.5, 10.0, 1e4])
 def test_resonant_locking_at_omega_1_for_any_alpha(alpha):
-    s = Scenario.from_dimensionless(alpha, 1.0, 0.5)
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=1.0, eta=0.5)
     sol = solve(s, 10 * s.period_b)
     assert sol.events == ()
     t = np.linspace(0, 10 * s.period_b, 1001)
@@ -85,7 +85,7 @@ def test_resonant_locking_at_omega_1_for_any_alpha(alpha):
     ],
 )
 def test_long_term_regimes(alpha, Omega, eta, regime):
-    lt = long_term(Scenario.from_dimensionless(alpha, Omega, eta), max_periods=400)
+    lt = long_term(Scenario.from_dimensionless(alpha=alpha, Omega=Omega, eta=eta), max_periods=400)
     assert lt.regime == regime
     assert lt.period_multiple >= 1
 
@@ -98,7 +98,7 @@ def _cycle_section(s: Scenario) -> tuple[float, float]:
 
 
 def test_long_term_slide_repeats_on_the_closed_form_cycle():
-    s = Scenario.from_dimensionless(8.0, 0.6, 0.5)
+    s = Scenario.from_dimensionless(alpha=8.0, Omega=0.6, eta=0.5)
     lt = long_term(s, max_periods=400, tol_extrap=1e-300)  # repeats only
     assert (lt.regime, lt.settled_by) == ("slide", "repeat")
     assert lt.reversals_per_period == 2.0  # one per half period (eqs. 18-21)
@@ -113,7 +113,7 @@ def test_long_term_contraction_stops_within_its_tail_bound_of_the_cycle():
     """The default stops earlier, once the geometric tail is within tol_extrap (1 + alpha):
     the last section is then that close to the closed-form cycle (a factor 2 for the
     ratio estimated from three distances)."""
-    s = Scenario.from_dimensionless(8.0, 0.6, 0.5)
+    s = Scenario.from_dimensionless(alpha=8.0, Omega=0.6, eta=0.5)
     lt = long_term(s, max_periods=400)
     repeat = long_term(s, max_periods=400, tol_extrap=1e-300)
     assert (lt.regime, lt.settled_by, lt.period_multiple) == ("slide", "contraction", 1)
@@ -126,7 +126,7 @@ def test_long_term_contraction_stops_within_its_tail_bound_of_the_cycle():
 def test_long_term_region_4_is_bistable():
     """Region 4 (eta = 0.2, Omega = 1.2, alpha = 2): sticks from relative rest, slides for
     ever from the sliding cycle's state."""
-    s = Scenario.from_dimensionless(2.0, 1.2, 0.2)
+    s = Scenario.from_dimensionless(alpha=2.0, Omega=1.2, eta=0.2)
     assert long_term(s).regime == "stick"
     cycle = SlidingCycle.of(s)
     t0 = cycle.start(s) + 0.3 * s.period_b

@@ -18,7 +18,7 @@ from compare.events import extract_events
 from compare.recording import MAX_FRAMES, REFERENCE, source_label, write_recording
 from reference import PHASE_NAMES, Scenario, Trajectory, solve
 
-SCENARIO = Scenario.from_dimensionless(3.0, 0.5, 2 / 3)  # stick-slip with reversals
+SCENARIO = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)  # stick-slip with reversals
 DT = SCENARIO.period_n / 2000
 T_END = 2 * SCENARIO.period_b
 #: sim_time is a duration in integer nanoseconds: rerun truncates float seconds to them.

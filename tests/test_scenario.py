@@ -62,7 +62,9 @@ def test_derived_quantities_by_hand():
 
 
 def test_from_dimensionless_round_trips_and_wiper_is_section_5():
-    s = Scenario.from_dimensionless(3.0, 0.5, 0.25, mass=1.0, stiffness=4.0, mu_s=0.5, load=0.0)
+    s = Scenario.from_dimensionless(
+        alpha=3.0, Omega=0.5, eta=0.25, mass=1.0, stiffness=4.0, mu_s=0.5, load=0.0
+    )
     assert (s.alpha, s.Omega, s.eta) == pytest.approx((3.0, 0.5, 0.25))
     w = Scenario.wiper()
     assert (w.mass, w.stiffness, w.mu_s, w.load) == (4.7e-4, 200.0, 0.6, 0.7)
@@ -80,7 +82,7 @@ def test_from_dimensionless_round_trips_and_wiper_is_section_5():
 )
 def test_from_dimensionless_rejects_bad_groups(name, args):
     with pytest.raises(ValueError, match=f"^{name} must be"):
-        Scenario.from_dimensionless(*args)
+        Scenario.from_dimensionless(**dict(zip(("alpha", "Omega", "eta"), args, strict=True)))
 
 
 def test_frozen_and_replace_revalidates():

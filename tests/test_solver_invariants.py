@@ -134,7 +134,7 @@ def runs(draw: st.DrawFn) -> tuple[Scenario, float, float | None, float | None, 
     Omega = 10 ** draw(st.floats(math.log10(0.005), math.log10(5.0)))
     alpha = draw(st.one_of(st.just(0.0), st.floats(0.0, 200.0), st.floats(0.05, 5.0)))
     eta = draw(st.one_of(st.just(1.0), st.floats(0.01, 1.0)))
-    s = Scenario.from_dimensionless(alpha, Omega, eta)
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=Omega, eta=eta)
     t0 = draw(st.floats(0.0, 1.0)) * s.period_b
     start = draw(st.sampled_from(["rest", "offset", "free"]))
     x0 = v0 = None
@@ -173,7 +173,7 @@ def test_eta_one(Omega: float) -> None:
     The slide after a slip must not stop at its own start: no zero-length phase and no
     reversal that keeps the direction.
     """
-    s = Scenario.from_dimensionless(10.0, Omega, 1.0)
+    s = Scenario.from_dimensionless(alpha=10.0, Omega=Omega, eta=1.0)
     t_end = min(s.period_b, 40 * s.period_n)
     sol = solve(s, t_end)
     assert sol.count("slip") > 0
@@ -185,7 +185,7 @@ def test_eta_one(Omega: float) -> None:
 @pytest.mark.parametrize("lam", [0.0, 0.7, -0.99])
 def test_omega_one_locks_from_relative_rest(alpha: float, lam: float) -> None:
     """Omega = 1: resonant locking, the needed friction is lam F_s for any alpha (eq. 7)."""
-    s = Scenario.from_dimensionless(alpha, 1.0, 2 / 3)
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=1.0, eta=2 / 3)
     t0 = 0.37 * s.period_b
     sol = solve(s, t0 + 1e3 * s.period_b, x0=float(s.plate_position(t0)) + lam * s.x_s, t0=t0)
     assert sol.events == ()
@@ -198,7 +198,7 @@ def test_omega_one_locks_from_relative_rest(alpha: float, lam: float) -> None:
 @pytest.mark.parametrize("alpha", [0.8, 30.0])
 def test_inverse_omega_integer(n: int, alpha: float) -> None:
     """1/Omega an integer, where eq. 20 of the sliding cycle degenerates."""
-    s = Scenario.from_dimensionless(alpha, 1.0 / n, 0.5)
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=1.0 / n, eta=0.5)
     t_end = min(3 * s.period_b, 15 * s.period_n)
     for x0, v0 in ((None, None), (0.0, 0.0)):
         check_all(solve(s, t_end, x0=x0, v0=v0))
@@ -223,7 +223,9 @@ def grazing_start(s: Scenario, eps: float, back: float = 0.3) -> tuple[float, fl
     return (tau_star - back) / w, xi0 * s.x_s, u0 * s.x_s * w
 
 
-GRAZING = Scenario.from_dimensionless(5.0, 0.3, 0.5)  # j_rel = alpha Omega (1 - Omega^2)
+GRAZING = Scenario.from_dimensionless(
+    alpha=5.0, Omega=0.3, eta=0.5
+)  # j_rel = alpha Omega (1 - Omega^2)
 #: Horizon after tau* [natural periods]: a stick begun there lasts ~0.06 periods, as the
 #: needed friction runs from -eta to -1 at the rate alpha Omega (1 - Omega^2).
 GRAZING_AFTER = 0.03
@@ -273,7 +275,7 @@ def test_tangential_zero_is_handled_consistently() -> None:
 def test_alpha_zero_is_the_coulomb_damped_oscillator() -> None:
     """Plate at rest: turning points every half period, 2 eta x_s apart, stop within eta."""
     eta = 0.5
-    s = Scenario.from_dimensionless(0.0, 0.3, eta)
+    s = Scenario.from_dimensionless(alpha=0.0, Omega=0.3, eta=eta)
     sol = solve(s, 10 * s.period_n, x0=5.3 * s.x_s)
     kinds = [e.kind for e in sol.events]
     assert kinds == ["reversal"] * 4 + ["stick"]
@@ -291,7 +293,7 @@ def test_turning_point_exactly_on_the_kinetic_bound() -> None:
     """Plate at rest, eta = 31/64, released at 93/64 x_s: the first half swing ends at
     x = 2 eta - 93/64 = -eta exactly, where the spring holds exactly F_k. The block then
     stays there (to rounding) whichever side of eq. 15's bound rounding puts it."""
-    s = Scenario.from_dimensionless(0.0, 0.3, 31 / 64)
+    s = Scenario.from_dimensionless(alpha=0.0, Omega=0.3, eta=31 / 64)
     sol = solve(s, 3 * s.period_n, x0=93 / 64 * s.x_s, v0=0.0)
     check_all(sol)
     half = 0.5 * s.period_n
@@ -302,7 +304,7 @@ def test_turning_point_exactly_on_the_kinetic_bound() -> None:
 def test_rest_start_exactly_on_the_static_bound_is_a_slide() -> None:
     """eta = 1, relative rest at x0 = -A = -x_s: the friction needed is exactly -F_s and
     growing in size, so the block slides from t0 on, as for |f| > 1 (no event at t0)."""
-    s = Scenario.from_dimensionless(1.0, 2.0, 1.0)
+    s = Scenario.from_dimensionless(alpha=1.0, Omega=2.0, eta=1.0)
     sol = solve(s, 0.5 * s.period_b, x0=-s.amplitude)
     check_all(sol)
     assert sol.phases[0].kind == "slide+"
@@ -312,7 +314,7 @@ def test_rest_start_exactly_on_the_static_bound_is_a_slide() -> None:
 @pytest.mark.parametrize("Omega", [0.05, 0.7, 3.0])
 def test_very_large_alpha(Omega: float) -> None:
     """alpha = 1e6: states a million x_s large, the invariants still hold."""
-    s = Scenario.from_dimensionless(1e6, Omega, 0.6)
+    s = Scenario.from_dimensionless(alpha=1e6, Omega=Omega, eta=0.6)
     sol = solve(s, min(2 * s.period_b, 20 * s.period_n))
     check_all(sol)
 
@@ -320,7 +322,7 @@ def test_very_large_alpha(Omega: float) -> None:
 @pytest.mark.parametrize("start", ["stick", "slide"])
 def test_t_end_inside_the_first_phase(start: str) -> None:
     """A horizon shorter than the first phase: no event, one phase [t0, t_end]."""
-    s = Scenario.from_dimensionless(2.0, 0.2, 0.5)
+    s = Scenario.from_dimensionless(alpha=2.0, Omega=0.2, eta=0.5)
     if start == "stick":
         x0, v0 = None, None  # |f| = 0 at t0 = 0: sticks until |f| = 1
         kind = "stick"
@@ -337,7 +339,7 @@ def test_t_end_inside_the_first_phase(start: str) -> None:
 
 def test_storage_is_o_events() -> None:
     """One row per phase: 1e6 surface periods of locking cost no more than one phase."""
-    lock = Scenario.from_dimensionless(50.0, 1.0, 0.5)
+    lock = Scenario.from_dimensionless(alpha=50.0, Omega=1.0, eta=0.5)
     wiper = Scenario.wiper()
     solve(lock, lock.period_b)  # compile outside the measurement
     tracemalloc.start()

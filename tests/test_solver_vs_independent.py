@@ -63,7 +63,7 @@ class Case:
 
     def scenario(self) -> Scenario:
         """The scenario with the paper's wiper-blade block (default SI values)."""
-        return Scenario.from_dimensionless(self.alpha, self.Omega, self.eta)
+        return Scenario.from_dimensionless(alpha=self.alpha, Omega=self.Omega, eta=self.eta)
 
     def __str__(self) -> str:
         return (
@@ -80,7 +80,7 @@ def _draw(rng: np.random.Generator) -> Case:
     # and slide regions of Fig. 4 meet, and a few cases with the plate at rest.
     alpha = 0.0 if r < 0.04 else float(10 ** rng.uniform(-1.0, math.log10(200.0)))
     eta = 1.0 if rng.uniform() < 0.1 else float(rng.uniform(0.01, 1.0))
-    s = Scenario.from_dimensionless(alpha, Omega, eta)
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=Omega, eta=eta)
     t0 = float(rng.uniform(0.0, s.period_b))
     xb, vb = float(s.plate_position(t0)), float(s.plate_velocity(t0))
     start = str(rng.choice(["rest", "rest_offset", "free", "rest_x0"]))

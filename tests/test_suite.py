@@ -67,7 +67,7 @@ def test_default_suite_covers_the_papers_cases() -> None:
     suite = load_suite(default_suite_path())
     by_name = {sc.name: sc for sc in suite.scenarios}
     regions = {
-        name: int(region(sc.scenario.Omega, sc.scenario.alpha, sc.scenario.eta))
+        name: int(region(alpha=sc.scenario.alpha, Omega=sc.scenario.Omega, eta=sc.scenario.eta))
         for name, sc in by_name.items()
     }
     assert regions == {
