@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _kernel
+from . import _orbit_kernel
 from .scenario import Scenario
 from .solver import initial_phase
 
@@ -122,7 +122,7 @@ def long_term(
     stick_starts = np.zeros(max_periods, dtype=np.int64)
     reversals = np.zeros(max_periods, dtype=np.int64)
     scale = 1.0 + scenario.alpha
-    status, n, p, start, how = _kernel.settle(
+    status, n, p, start, how = _orbit_kernel.settle(
         scenario.alpha,
         scenario.Omega,
         scenario.eta,
@@ -193,7 +193,7 @@ def classify_sections(
             f"shape (n,), n >= 1; got {sec.shape}, {stuck.shape}, {starts.shape}, {turns.shape}"
         )
     scale = 1.0 + scenario.alpha
-    p, start, how = _kernel.find_orbit(
+    p, start, how = _orbit_kernel.find_orbit(
         sec, starts, n, max_multiple, tol * scale, tol_extrap * scale
     )
     return _long_term(scenario, sec, stuck, starts, turns, p, start, how)
@@ -213,7 +213,7 @@ def _long_term(
     the regime."""
     n = len(sections) - 1
     period_time = 2.0 * np.pi / scenario.Omega
-    if how == _kernel.NOT_SETTLED:
+    if how == _orbit_kernel.NOT_SETTLED:
         frac = float(stick_time[n - 1] / period_time)
         return LongTerm("not settled", 0, -1, frac, "", float(reversals[n - 1]), sections)
     tail = slice(n - p, n)

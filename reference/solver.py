@@ -17,7 +17,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _kernel
+from . import _phase_kernel
 from .scenario import Scenario
 from .trajectory import PHASE_NAMES, STICK, Trajectory
 
@@ -267,9 +267,9 @@ def solve(
     chunks = [np.array([[tau0, kind, xi, vi, lam, from_rest]])]
     capacity = _FIRST_CAPACITY
     while True:
-        out = _kernel.empty_rows(capacity)
+        out = _phase_kernel.empty_rows(capacity)
         last = chunks[-1][-1]
-        status, n = _kernel.run_phases(
+        status, n = _phase_kernel.run_phases(
             alpha,
             Om,
             eta,
@@ -283,12 +283,12 @@ def solve(
             out,
         )
         chunks.append(out[:n])
-        if status == _kernel.ROOT_FAILED:
+        if status == _phase_kernel.ROOT_FAILED:
             raise RuntimeError(
-                f"slide end not found after {_kernel._MAX_STEPS} certified steps "
+                f"slide end not found after {_phase_kernel._MAX_STEPS} certified steps "
                 f"(t = {last[0] / w!r} s) for {scenario!r}"
             )
-        if status == _kernel.REACHED_END:
+        if status == _phase_kernel.REACHED_END:
             break
         capacity *= 2
     return Solution(scenario, float(t0), float(t_end), np.concatenate(chunks))
@@ -312,7 +312,7 @@ def initial_phase(
         # a stick that starts on the bound with f heading out of it would end at once
         # (eq. 12): it is a slide from rest, as for |f| > 1 (no event at t0)
         df = s.alpha * (1.0 - s.Omega**2) * s.Omega * math.cos(ob)
-        on_bound_leaving = abs(abs(f) - 1.0) <= _kernel.BOUND_TOL and f * df > 0.0
+        on_bound_leaving = abs(abs(f) - 1.0) <= _phase_kernel.BOUND_TOL and f * df > 0.0
         if abs(f) <= 1.0 and not on_bound_leaving:
             return STICK, xi, s.alpha * s.Omega * math.cos(ob), xi - s.alpha * math.sin(ob), False
         return (-1 if f > 0 else 1), xi, s.alpha * s.Omega * math.cos(ob), 0.0, True
