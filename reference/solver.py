@@ -5,7 +5,7 @@ ends where the friction it needs reaches the static bound (eqs. 11, 12a/b); a sl
 where the relative velocity vanishes, and a new stick begins there only if the friction
 it needs is within the kinetic bound (eq. 15) — otherwise the block slides on with the
 friction reversed. `solve` assembles the phases with the compiled kernel of
-`reference._kernel`; `Solution` evaluates the closed forms at any time.
+`reference._phase_kernel`; `Solution` evaluates the closed forms at any time.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The Poincare classifier: orbits found by repeat or by certified geometric contraction.
 
 Sections are built by hand here (a sequence whose limit and rate are known), so each
-criterion of `reference._kernel.find_orbit` is checked against a value not computed by it.
+criterion of `reference._orbit_kernel.find_orbit` is checked against a value not computed by it.
 """
 
 from __future__ import annotations
