@@ -43,7 +43,7 @@ def bench_engines(
                 for _ in range(REPEATS):
                     start = time.perf_counter()
                     traj = engine.simulate(s, t_end=t_end, dt=dt, friction=mode, profile=profile)
-                    adapter = max(adapter, traj.meta["steps"] / (time.perf_counter() - start))
+                    adapter = max(adapter, traj.run.steps / (time.perf_counter() - start))
                 rows.append((name, profile, mode, adapter, bare))
     return rows
 

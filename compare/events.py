@@ -155,9 +155,9 @@ def velocity_thresholds(scenario: Scenario, dt: float) -> tuple[float, float]:
 
 
 def sample_step(traj: Trajectory) -> float:
-    """The engine step ``meta["dt"]`` [s] where recorded, else the median sample spacing."""
-    dt = traj.meta.get("dt")
-    if isinstance(dt, int | float) and dt > 0:
+    """The engine step ``run.dt`` [s] where recorded, else the median sample spacing."""
+    dt = traj.run.dt
+    if dt > 0:  # False for NaN (the reference, or a trajectory of unknown origin)
         return float(dt)
     if len(traj) < 2:
         raise ValueError(f"trajectory must have >= 2 samples to infer dt, got {len(traj)}")

@@ -118,7 +118,8 @@ def align_reference(reference: Trajectory, t: NDArray[np.float64]) -> Trajectory
         phase = reference.phase[k]
     return Trajectory(
         reference.scenario, t, at(reference.x), at(reference.v), at(reference.x_b),
-        at(reference.v_b), at(reference.friction), phase=phase, meta=dict(reference.meta),
+        at(reference.v_b), at(reference.friction), phase=phase, run=reference.run,
+        meta=dict(reference.meta),
     )  # fmt: skip
 
 

@@ -25,6 +25,7 @@ by side, one column each, with the reference overlaid on every run's plots.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import uuid
@@ -90,20 +91,17 @@ _SERIES = (
 
 
 def source_label(traj: Trajectory) -> str:
-    """An entity-path-safe name for a run: source, variant, mode, profile and dt from meta.
+    """An entity-path-safe name for a run: variant, friction mode, profile and dt.
 
-    >>> from reference import Scenario
-    >>> s = Scenario.wiper()
-    >>> t = Trajectory.failed(s, "x", source="mujoco", variant="mujoco_joint",
-    ...                       friction_mode="switch", profile="tuned", dt=1e-5)
-    >>> source_label(t)
+    >>> from reference import RunInfo, Scenario
+    >>> info = RunInfo(variant="mujoco_joint", friction="switch", profile="tuned", dt=1e-5)
+    >>> source_label(Trajectory.failed(Scenario.wiper(), "x", run=info))
     'mujoco_joint_switch_tuned_dt1e-05'
     """
-    m = traj.meta
-    parts = [str(m.get("variant") or m.get("source") or "run")]
-    parts += [str(m[k]) for k in ("friction_mode", "profile") if m.get(k)]
-    if isinstance(m.get("dt"), int | float):
-        parts.append(f"dt{m['dt']:g}")
+    r = traj.run
+    parts = [r.variant or "run"] + [p for p in (r.friction, r.profile) if p]
+    if math.isfinite(r.dt):
+        parts.append(f"dt{r.dt:g}")
     return re.sub(r"[^A-Za-z0-9_\-]", "_", "_".join(parts))
 
 

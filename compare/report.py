@@ -244,11 +244,11 @@ def scenario_figures(
     Left: block position x / x_s against t / T_n; right: |x - x_ref| / x_s.
     One row per engine variant, one line per friction mode.
     """
-    shown = [r for r in runs if r.ok and r.meta.get("dt") == spec.dts[0]]
-    profiles = sorted(str(r.meta.get("profile")) for r in shown)
+    shown = [r for r in runs if r.ok and r.run.dt == spec.dts[0]]
+    profiles = sorted(r.run.profile for r in shown)
     profile = "tuned" if "tuned" in profiles else next(iter(profiles), "")
-    shown = [r for r in shown if r.meta.get("profile") == profile]
-    variants = list(dict.fromkeys(str(r.meta.get("variant")) for r in shown))
+    shown = [r for r in shown if r.run.profile == profile]
+    variants = list(dict.fromkeys(r.run.variant for r in shown))
     s = spec.scenario
     fine = np.arange(0.0, spec.t_end, min(spec.dts[0], s.period_n / 200))
     ref = sol.sample(fine)
@@ -257,9 +257,9 @@ def scenario_figures(
     for i, variant in enumerate(variants or ["(no successful run)"]):
         ax, err = fig.add_subplot(rows, 2, 2 * i + 1), fig.add_subplot(rows, 2, 2 * i + 2)
         ax.plot(ref.t / s.period_n, ref.x / s.x_s, "k", lw=2.2, alpha=0.5, label="reference")
-        for run in (r for r in shown if r.meta.get("variant") == variant):
+        for run in (r for r in shown if r.run.variant == variant):
             exact = sol.sample(run.t)
-            label = str(run.meta.get("friction_mode"))
+            label = run.run.friction
             ax.plot(run.t / s.period_n, run.x / s.x_s, lw=0.8, label=label)
             err.semilogy(
                 run.t / s.period_n, np.abs(run.x - exact.x) / s.x_s + 1e-16, lw=0.7, label=label

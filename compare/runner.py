@@ -299,14 +299,14 @@ def _run_job(spec: SuiteScenario, sol: Solution, job: Job) -> tuple[Trajectory, 
         profile=job.profile,
     )
     row: dict[str, Any] = {
-        "engine": run.meta.get("engine", engine.package),
+        "engine": run.run.engine,
         "variant": job.variant,
         "mode": job.mode,
         "profile": job.profile,
         "dt": job.dt,
-        "steps": run.meta.get("steps", math.nan),
+        "steps": run.run.steps,
         "version": engine.version,
-        "wall_time": run.meta.get("wall_time", math.nan),
+        "wall_time": run.run.wall_time,
         "status": run.status,
         "message": run.message,
     }

@@ -11,12 +11,12 @@ import importlib.metadata
 import importlib.util
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
 
-from reference import Scenario, Trajectory
+from reference import RunInfo, Scenario, Trajectory
 
 __all__ = [
     "FRICTION_MODES",
@@ -194,27 +194,29 @@ class Engine(ABC):
         if friction is None:
             friction = self.default_friction
         spec = self._validate(scenario, t_end, dt, x0, v0, friction, profile, record_every)
-        meta: dict[str, Any] = {
-            "source": self.name,
-            "engine": self.package,
-            "version": self.version,
-            "variant": self.name,
-            "profile": profile,
-            "friction_mode": friction,
-            "dt": dt,
-            "steps": spec.steps,
-            "record_every": record_every,
-        }
+        info = RunInfo(
+            variant=self.name,
+            engine=self.package,
+            version=self.version,
+            friction=friction,
+            profile=profile,
+            dt=spec.dt,
+            steps=spec.steps,
+            record_every=record_every,
+        )
+        meta: dict[str, Any] = {}
         start = time.perf_counter()
         try:
             traj = self._run(spec, meta)
         except Exception as exc:  # an engine crash is a finding, not a suite killer
-            meta["wall_time"] = time.perf_counter() - start
-            return Trajectory.failed(scenario, f"{type(exc).__name__}: {exc}", **meta)
-        traj.meta["wall_time"] = time.perf_counter() - start
+            info = replace(info, wall_time=time.perf_counter() - start)
+            return Trajectory.failed(scenario, f"{type(exc).__name__}: {exc}", run=info, meta=meta)
+        info = replace(info, wall_time=time.perf_counter() - start, steps=_steps_taken(traj, spec))
         if traj.ok and not all(np.all(np.isfinite(a)) for a in (traj.x, traj.v, traj.friction)):
-            return Trajectory.failed(scenario, "non-finite state (diverged)", **traj.meta)
-        return traj
+            return Trajectory.failed(
+                scenario, "non-finite state (diverged)", run=info, meta=traj.meta
+            )
+        return replace(traj, run=info)
 
     def _validate(
         self,
@@ -252,3 +254,11 @@ class Engine(ABC):
     @abstractmethod
     def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
         """Build the model, step it, and return the recorded trajectory with ``meta``."""
+
+
+def _steps_taken(traj: Trajectory, spec: RunSpec) -> int:
+    """Engine steps a run took: its last sample's time over dt (an adapter may stop at a
+    whole number of recorded samples), or the planned steps when it kept none."""
+    if len(traj) == 0:
+        return spec.steps
+    return round(float(traj.t[-1]) / spec.dt)

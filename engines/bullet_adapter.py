@@ -392,7 +392,6 @@ class BulletEngine(Engine):
         rec[4, 0], normal[0] = rec[4, 1], normal[1]
         x_b = rec[2]
         track = np.abs(x_b - s.plate_position(t[::every]))
-        meta["steps"] = steps
         meta["plate_tracking_error"] = float(track.max())
         meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
         meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())

@@ -322,7 +322,6 @@ class DartEngine(Engine):
 
         t = np.arange(steps + 1, dtype=np.float64)[::every] * dt
         track = np.abs(out[:, 2] - s.plate_position(t))
-        meta["steps"] = steps
         meta["spring"] = model.spring
         meta["settings"] = _settings(model.world)
         meta["plate_tracking_error"] = float(track.max())

@@ -397,7 +397,7 @@ def _trajectory(
         None,
         normal,
         None,
-        meta,
+        meta=meta,
     )
 
 

@@ -294,7 +294,9 @@ class _MujocoEngine(Engine):
         meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
         if normal is not None:
             meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
-        return Trajectory(s, t, x, v, x_b.copy(), v_b.copy(), friction, None, normal, None, meta)
+        return Trajectory(
+            s, t, x, v, x_b.copy(), v_b.copy(), friction, None, normal, None, meta=meta
+        )
 
 
 def _layout(model: Any) -> _Layout:

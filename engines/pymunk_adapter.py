@@ -277,7 +277,6 @@ class PymunkEngine(Engine):
                 each_arbiter(cspace, collect, batch)
                 x[r], v[r] = p_vec.x + v_now * lead, v_now
 
-        meta["steps"] = steps
         meta["settings"] = {
             "iterations": model.space.iterations,
             "collision_slop": model.space.collision_slop,
@@ -287,7 +286,7 @@ class PymunkEngine(Engine):
             return Trajectory.failed(
                 s,
                 f"contact lost: {impulses.num // 2} contact records for {n_rec} recorded steps",
-                **meta,
+                meta=meta,
             )
         j = np.frombuffer(ffi.buffer(impulses.arr, 8 * impulses.num), dtype=np.float64)
         jx, jy = j[0::2], j[1::2]

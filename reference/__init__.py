@@ -6,15 +6,17 @@ and Sticking Over a Windscreen" (equation numbers cited in docstrings).
 
 from .scenario import Scenario
 from .solver import Event, Phase, Solution, solve
-from .trajectory import PHASE_NAMES, SLIDE_NEG, SLIDE_POS, STICK, Trajectory
+from .trajectory import PHASE_NAMES, REFERENCE, SLIDE_NEG, SLIDE_POS, STICK, RunInfo, Trajectory
 
 __all__ = [
     "PHASE_NAMES",
+    "REFERENCE",
     "SLIDE_NEG",
     "SLIDE_POS",
     "STICK",
     "Event",
     "Phase",
+    "RunInfo",
     "Scenario",
     "Solution",
     "Trajectory",

@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _phase_kernel
 from .scenario import Scenario
-from .trajectory import PHASE_NAMES, STICK, Trajectory
+from .trajectory import PHASE_NAMES, REFERENCE, STICK, RunInfo, Trajectory
 
 __all__ = ["Event", "Phase", "Solution", "solve"]
 
@@ -165,16 +165,15 @@ class Solution:
             v_b=s.plate_velocity(t),
             friction=f * s.F_s,
             phase=kind,
-            meta={
-                "source": "reference",
-                "version": "exact",
-                "variant": "reference",
-                "profile": "exact",
-                "friction_mode": "paper",
-                "dt": math.nan,
-                "steps": self.n_phases,
-                "wall_time": 0.0,
-            },
+            run=RunInfo(
+                variant=REFERENCE,
+                engine=REFERENCE,
+                version="exact",
+                friction="exact",
+                profile="exact",
+                steps=self.n_phases,
+                wall_time=0.0,
+            ),
         )
 
     def _evaluate(

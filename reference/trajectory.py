@@ -6,6 +6,7 @@ trajectory came from, only what it holds.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -14,7 +15,7 @@ from numpy.typing import NDArray
 
 from .scenario import Scenario
 
-__all__ = ["PHASE_NAMES", "SLIDE_NEG", "SLIDE_POS", "STICK", "Trajectory"]
+__all__ = ["PHASE_NAMES", "SLIDE_NEG", "SLIDE_POS", "STICK", "RunInfo", "Trajectory"]
 
 #: Phase codes. A slide is named by the sign of the relative velocity x' - x_b'.
 STICK = 0
@@ -23,6 +24,50 @@ SLIDE_NEG = -1
 PHASE_NAMES = {STICK: "stick", SLIDE_POS: "slide+", SLIDE_NEG: "slide-"}
 
 FloatArray = NDArray[np.float64]
+#: The `RunInfo.variant` of the exact solution.
+REFERENCE = "reference"
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """Where a trajectory came from: the provenance every consumer may rely on.
+
+    Attributes
+    ----------
+    variant : str
+        ``"reference"`` for the exact solution, else the engine variant (its registry name).
+    engine : str
+        The engine package (``"reference"`` for the exact solution).
+    version : str
+        The engine's version (``"exact"`` for the reference).
+    friction : str
+        The friction mode the run used (``"exact"`` for the reference: the paper's law).
+    profile : str
+        The settings profile (``"exact"`` for the reference).
+    dt : float
+        The engine step [s]; NaN for the reference.
+    steps : int
+        Engine steps taken (phases, for the reference).
+    record_every : int
+        One sample kept every this many steps.
+    wall_time : float
+        Compute time of the run [s].
+    """
+
+    variant: str = ""
+    engine: str = ""
+    version: str = ""
+    friction: str = ""
+    profile: str = ""
+    dt: float = math.nan
+    steps: int = 0
+    record_every: int = 1
+    wall_time: float = math.nan
+
+    @property
+    def is_reference(self) -> bool:
+        """True for the exact solution."""
+        return self.variant == REFERENCE
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,10 +92,11 @@ class Trajectory:
         Normal force [N] where the source has one (contact models).
     stuck : ndarray of bool or None
         The engine's own stick flag, where it exposes one.
+    run : RunInfo
+        Provenance: variant, engine, version, friction mode, profile, dt, steps, wall time.
     meta : dict
-        Provenance: ``source`` (``"reference"`` or the engine), ``version``,
-        ``variant``, ``profile``, ``friction_mode``, ``dt``, ``steps``, ``wall_time``
-        and anything else the source measured (e.g. plate tracking error).
+        Anything else the source measured (e.g. plate tracking error, settings used);
+        free-form, for people and adapter tests, never relied on by the comparison.
     status : {"ok", "failed"}
         ``"failed"`` for a run that diverged or crashed; its arrays may be empty or
         truncated and ``message`` says why.
@@ -68,6 +114,7 @@ class Trajectory:
     phase: NDArray[np.int8] | None = None
     normal: FloatArray | None = None
     stuck: NDArray[np.bool_] | None = None
+    run: RunInfo = field(default_factory=RunInfo)
     meta: dict[str, Any] = field(default_factory=dict)
     status: str = "ok"
     message: str = ""
@@ -84,7 +131,14 @@ class Trajectory:
             raise ValueError(f"Trajectory.status must be 'ok' or 'failed', got {self.status!r}")
 
     @classmethod
-    def failed(cls, scenario: Scenario, message: str, **meta: Any) -> Trajectory:
+    def failed(
+        cls,
+        scenario: Scenario,
+        message: str,
+        *,
+        run: RunInfo | None = None,
+        meta: dict[str, Any] | None = None,
+    ) -> Trajectory:
         """An empty trajectory that records why a run produced nothing usable."""
         empty = np.empty(0)
         return cls(
@@ -95,7 +149,8 @@ class Trajectory:
             empty,
             empty,
             empty,
-            meta=meta,
+            run=RunInfo() if run is None else run,
+            meta={} if meta is None else meta,
             status="failed",
             message=message,
         )

@@ -235,7 +235,7 @@ def test_import_banner_is_silenced() -> None:
     it out of the CLI's output (and stderr still works afterwards)."""
     code = (
         "import sys; from engines import REGISTRY; from reference import Scenario; "
-        "s = Scenario.from_dimensionless(3.0, 0.5, 2 / 3); "
+        "s = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3); "
         "assert REGISTRY['pybullet'].simulate(s, t_end=1e-4, dt=1e-5).ok; "
         "print('after', file=sys.stderr)"
     )

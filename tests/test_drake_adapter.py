@@ -71,7 +71,7 @@ def test_stick_slip_case(name: str, mode: str, profile: str) -> None:
     err = _max_error_xs(traj, ref_s, t_end)
     kinds = [e.kind for e in extract_events(traj)]
     ref_kinds = [e.kind for e in solve(ref_s, t_end).events]
-    rate = traj.meta["steps"] / traj.meta["wall_time"]
+    rate = traj.run.steps / traj.run.wall_time
     print(f"{name} {mode} {profile}: max|x - x_ref| = {err:.3g} x_s, {rate:.3g} samples/s")
     low, high = STICK_SLIP_ERRORS[(name, mode, profile)]
     assert low < err < high

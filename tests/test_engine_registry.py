@@ -83,14 +83,12 @@ def test_output_is_finite_with_consistent_shapes(
     if traj.normal is not None:
         assert np.all(np.isfinite(traj.normal))
     assert (traj.normal is not None) == _engine(name).capabilities.normal_force
-    for key in ("engine", "version", "variant", "profile", "friction_mode", "dt", "steps"):
-        assert key in traj.meta, key
-    assert (traj.meta["variant"], traj.meta["friction_mode"], traj.meta["profile"]) == (
-        name,
-        mode,
-        profile,
-    )
-    assert traj.meta["wall_time"] > 0
+    run = traj.run
+    engine = _engine(name)
+    assert (run.variant, run.engine, run.version) == (name, engine.package, engine.version)
+    assert (run.friction, run.profile, run.dt, run.record_every) == (mode, profile, DT, 1)
+    assert run.steps == len(traj.t) - 1  # every step recorded, from t = 0
+    assert run.wall_time > 0
 
 
 @pytest.mark.parametrize(("name", "mode", "profile"), CASES)
@@ -198,7 +196,7 @@ def test_default_friction_is_the_closest_to_the_papers_law(name: str) -> None:
     assert engine.default_friction == expected
     assert ("native" in modes) == engine.capabilities.native_static_kinetic
     traj = engine.simulate(SCENARIO, t_end=20 * DT, dt=DT)
-    assert traj.ok and traj.meta["friction_mode"] == expected
+    assert traj.ok and traj.run.friction == expected
 
 
 def test_unknown_engine_lists_the_valid_names() -> None:

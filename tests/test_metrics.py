@@ -24,7 +24,7 @@ from compare.metrics import (
     spectrum,
     summarize,
 )
-from reference import SLIDE_NEG, SLIDE_POS, STICK, Scenario, Trajectory, solve
+from reference import SLIDE_NEG, SLIDE_POS, STICK, RunInfo, Scenario, Trajectory, solve
 
 SCENARIO = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
 TN = SCENARIO.period_n
@@ -86,7 +86,7 @@ def synthetic(
     v_rel = v_rel + np.where(stuck, chatter * (-1.0) ** np.arange(len(t)), 0.0)
     x_b, v_b = s.plate_position(t), s.plate_velocity(t)
     traj = Trajectory(s, t, x_b + x_rel, v_b + v_rel, x_b, v_b, friction,
-                      phase=phase if with_phase else None, meta={"dt": DT})  # fmt: skip
+                      phase=phase if with_phase else None, run=RunInfo(dt=DT))  # fmt: skip
     return traj, events
 
 
@@ -138,7 +138,7 @@ def test_noisy_velocity_near_rest_gives_no_spurious_events() -> None:
     # every step could read as a slip against a plain threshold.
     x = traj.x + rng.uniform(-1, 1, len(traj)) * v_leave * DT
     noisy = Trajectory(SCENARIO, traj.t, x, traj.v, traj.x_b, traj.v_b, traj.friction,
-                       meta=traj.meta)  # fmt: skip
+                       run=traj.run)  # fmt: skip
     m = match_events(truth, extract_events(noisy), max_distance=default_match_window(SCENARIO))
     assert (len(m.missed), len(m.spurious)) == (0, 0)
 

@@ -16,7 +16,7 @@ from rerun.chunk import RrdReader
 import engines
 from compare.events import extract_events
 from compare.recording import MAX_FRAMES, REFERENCE, source_label, write_recording
-from reference import PHASE_NAMES, Scenario, Trajectory, solve
+from reference import PHASE_NAMES, RunInfo, Scenario, Trajectory, solve
 
 SCENARIO = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)  # stick-slip with reversals
 DT = SCENARIO.period_n / 2000
@@ -30,7 +30,7 @@ def scene(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Trajectory, l
     sol = solve(SCENARIO, T_END)
     reference = sol.sample(np.linspace(0.0, T_END, 2 * round(T_END / DT) + 1))
     run = engines.get("pymunk").simulate(SCENARIO, t_end=T_END, dt=DT)
-    failed = Trajectory.failed(SCENARIO, "diverged", variant="broken", dt=DT)
+    failed = Trajectory.failed(SCENARIO, "diverged", run=RunInfo(variant="broken", dt=DT))
     path = tmp_path_factory.mktemp("rec") / "case.rrd"
     assert write_recording(path, "case", reference, sol.events, [run, failed]) == path
     return path, reference, [run, failed]
