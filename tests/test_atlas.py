@@ -6,18 +6,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare.atlas import (
+from compare.atlas.analysis import cell_verdicts, confusion, engine_agreement
+from compare.atlas.cells import (
     INITIAL_STATES,
     Axis,
-    EngineConfig,
-    cell_verdicts,
-    confusion,
-    engine_agreement,
     engine_long_term,
     engine_rows,
     initial_state,
     reference_rows,
 )
+from compare.engine_runs import EngineRun
 from reference import Scenario, solve
 from reference.cycles import SlidingCycle
 from reference.longterm import long_term
@@ -34,8 +32,8 @@ def test_axis_parses_start_stop_count():
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("0.05:3", "--omega must be START:STOP:COUNT"),
-        ("a:3:4", "--omega must be START:STOP:COUNT"),
+        ("0.05:3", "Omega must be START:STOP:COUNT"),
+        ("a:3:4", "Omega must be START:STOP:COUNT"),
         ("3:0.05:4", "0 < START < STOP, got 3.0:0.05"),
         ("0:3:4", "0 < START < STOP"),
         ("0.05:3:0", r"COUNT must be in \[1, 2000\], got 0"),
@@ -109,7 +107,7 @@ def test_sampled_classifier_agrees_with_the_exact_one(alpha, Omega, eta, state, 
 def test_engine_rows_run_the_real_engine():
     """pymunk, tuned switch, on a region-1 cell: it sticks from rest as the reference does."""
     rows = engine_rows(
-        EngineConfig("pymunk"), 2 / 3, (0, 0, 0.8, 1.2), periods=4, states=("rest", "still")
+        EngineRun("pymunk", "switch"), 2 / 3, (0, 0, 0.8, 1.2), periods=4, states=("rest", "still")
     )
     ref = reference_rows(2 / 3, [(0, 0, 0.8, 1.2)], periods=4, states=("rest", "still"))
     assert [r["state"] for r in rows] == ["rest", "still"]
@@ -122,7 +120,7 @@ def test_engine_failure_is_a_row_with_the_error():
     """A run the engine refuses (dt coarser than the natural period / 20) is a failed row
     with the engine's message, and the other states still run."""
     rows = engine_rows(
-        EngineConfig("pymunk", dt=1e-3), 2 / 3, (0, 0, 0.8, 1.2), periods=2, states=("rest",)
+        EngineRun("pymunk", "switch", dt=1e-3), 2 / 3, (0, 0, 0.8, 1.2), periods=2, states=("rest",)
     )
     assert rows[0]["regime"] == "failed"
     assert "dt must be in" in rows[0]["error"]

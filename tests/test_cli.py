@@ -15,7 +15,7 @@ import pytest
 from typer.testing import CliRunner
 
 from compare.cli import app
-from compare.report import ERROR_METRIC
+from compare.suite.report import ERROR_METRIC
 from engines import REGISTRY
 
 #: The two fastest engine variants (both run a 20 ms scenario in well under a second).
@@ -27,7 +27,7 @@ SUITE = """
 name = "cli-test"
 [defaults]
 dt = [1e-4, 5e-5]
-modes = ["switch", "kinetic"]
+frictions = ["switch", "kinetic"]
 profiles = ["tuned"]
 
 [[scenario]]
@@ -80,7 +80,7 @@ def test_suite_writes_the_results_table(finished: tuple[Path, str]) -> None:
     assert set(rows["scenario"]) == {"stick-slip", "locking"}
     assert set(rows["status"]) == {"ok"}
     assert rows[ERROR_METRIC].notna().all()
-    assert {"engine", "version", "wall_time", "mode", "profile", "dt", "message"} <= set(rows)
+    assert {"engine", "version", "wall_time", "friction", "profile", "dt", "message"} <= set(rows)
 
 
 def test_suite_writes_report_and_recordings(finished: tuple[Path, str]) -> None:
@@ -150,7 +150,7 @@ def test_unknown_engine(suite_file: Path, tmp_path: Path) -> None:
     code, _, stderr = invoke(
         "suite", "--suite", str(suite_file), "--engines", "bullet", "--out", str(tmp_path / "o")
     )
-    assert_bad_input(code, stderr, "unknown engine 'bullet'")
+    assert_bad_input(code, stderr, "--engines: engine must be one of")
 
 
 def test_unwritable_output_directory(suite_file: Path, tmp_path: Path) -> None:

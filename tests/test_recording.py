@@ -15,7 +15,7 @@ from rerun.chunk import RrdReader
 
 import engines
 from compare.events import extract_events
-from compare.recording import MAX_FRAMES, REFERENCE, source_label, write_recording
+from compare.suite.recording import MAX_FRAMES, REFERENCE, source_label, write_recording
 from reference import PHASE_NAMES, RunInfo, Scenario, Trajectory, solve
 
 SCENARIO = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)  # stick-slip with reversals
@@ -166,7 +166,7 @@ def test_long_series_keep_their_envelope(tmp_path: Path) -> None:
     """A series longer than MAX_CURVE_POINTS is written as its min-max envelope: at most
     that many points, its first and last sample, and the extreme of every stretch of
     samples -- the global extremes in particular -- at their own times."""
-    from compare.recording import MAX_CURVE_POINTS
+    from compare.suite.recording import MAX_CURVE_POINTS
 
     s = Scenario.wiper()
     sol = solve(s, s.period_b)

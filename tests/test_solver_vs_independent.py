@@ -2,7 +2,7 @@
 
 Hundreds of seeded random cases span Omega in [0.005, 5] (log-uniform), alpha in [0, 200],
 eta in (0, 1] and four kinds of initial state; for each, ``reference.solve`` and
-``compare.ivp_peer.integrate`` (scipy DOP853 with event location, no closed form shared)
+``compare.event_located.integrate`` (scipy DOP853 with event location, no closed form shared)
 must give the same event sequence, kind for kind, and the same motion.
 
 Tolerances (issue 2, "Correctness bars"):
@@ -13,7 +13,7 @@ Tolerances (issue 2, "Correctness bars"):
 
 A case is set aside only when the independent run itself came within `MARGIN` of a
 discrete decision that a perturbation of the size of the tolerances could flip (see
-`compare.ivp_peer.Margins`): there the event sequence is ill-conditioned and no tolerance on
+`compare.event_located.Margins`): there the event sequence is ill-conditioned and no tolerance on
 times is meaningful. The criterion never looks at the solver.
 """
 
@@ -26,7 +26,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from compare.ivp_peer import IndependentSolution, integrate
+from compare.event_located import IndependentSolution, integrate
 from reference import Scenario, solve
 
 SEED = 20240611

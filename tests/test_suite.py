@@ -9,10 +9,12 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from compare.report import ERROR_METRIC
-from compare.runner import InputError, OutputError, plan, run_suite, select_engines
-from compare.suite import SuiteError, default_suite_path, load_suite
-from compare.thresholds import ThresholdError, load_thresholds, violations
+from compare.engine_runs import installed_engines
+from compare.files import InputError, OutputError
+from compare.suite.report import ERROR_METRIC
+from compare.suite.run import plan, run_suite
+from compare.suite.suite_file import SuiteError, default_suite_path, load_suite
+from compare.suite.thresholds import ThresholdError, load_thresholds, violations
 from engines import REGISTRY
 from reference.maps import region
 
@@ -23,7 +25,7 @@ name = "tiny"
 [defaults]
 dt = [1e-4, 5e-5]
 engines = ["pymunk"]
-modes = ["switch", "kinetic"]
+frictions = ["switch", "kinetic"]
 profiles = ["tuned"]
 
 [[scenario]]
@@ -117,7 +119,10 @@ def test_initial_state_is_scaled_by_x_s_and_omega(tmp_path: Path) -> None:
         (("dt = [1e-4, 5e-5]", "dt = [1e-3]"), ["'stick-slip'", "'dt'", "0.001"]),
         (("periods = 3", "periods = 0"), ["'stick-slip'", "'periods'", "> 0"]),
         (('engines = ["pymunk"]', 'engines = ["bullet"]'), ["'engines'", "'bullet'"]),
-        (('modes = ["switch", "kinetic"]', 'modes = ["sticky"]'), ["'modes'", "'sticky'"]),
+        (
+            ('frictions = ["switch", "kinetic"]', 'frictions = ["sticky"]'),
+            ["'frictions'", "'sticky'"],
+        ),
         (('name = "stick-slip"', 'name = "a/b"'), ["'name'", "'a/b'"]),
         (("[defaults]", "[defaults]\nsteps = 3"), ["[defaults]", "'steps'"]),
     ],
@@ -148,15 +153,15 @@ def test_duplicate_names_and_missing_files_are_suite_errors(tmp_path: Path) -> N
 
 
 def test_engine_selection_rejects_unknown_names() -> None:
-    with pytest.raises(InputError, match="unknown engine 'bullet'"):
-        select_engines(["bullet"])
-    assert set(select_engines(None)) == {n for n, e in REGISTRY.items() if e.available()}
+    with pytest.raises(InputError, match=r"engine must be one of .*, got 'bullet'"):
+        installed_engines(["bullet"])
+    assert set(installed_engines(None)) == {n for n, e in REGISTRY.items() if e.available()}
 
 
 def test_plan_applies_the_scenario_filters(tmp_path: Path) -> None:
     sc = load_suite(write(tmp_path, TINY)).scenarios[0]
     jobs = plan(sc, list(REGISTRY))
-    assert {(j.variant, j.mode, j.profile) for j in jobs} == {
+    assert {(j.variant, j.friction, j.profile) for j in jobs} == {
         ("pymunk", "switch", "tuned"),
         ("pymunk", "kinetic", "tuned"),
     }
@@ -169,7 +174,7 @@ def test_run_suite_writes_every_row_and_reads_back(tmp_path: Path) -> None:
     rows = pd.read_parquet(done.outputs.results)
     assert len(rows) == 4  # 2 modes x 2 dt
     assert set(rows["status"]) == {"ok"}
-    for column in ("scenario", "region", "alpha", "Omega", "eta", "engine", "variant", "mode",
+    for column in ("scenario", "region", "alpha", "Omega", "eta", "engine", "variant", "friction",
                    "profile", "dt", "version", "wall_time", "message", ERROR_METRIC,
                    "missed_events", "regime_run"):  # fmt: skip
         assert column in rows.columns
@@ -217,8 +222,8 @@ def results_frame() -> pd.DataFrame:
     """Two rows as the runner writes them: one ok run, one failed run."""
     base = {"scenario": "s", "variant": "pymunk", "profile": "tuned", "dt": 1e-4}
     return pd.DataFrame([
-        {**base, "mode": "switch", "status": "ok", "message": "", ERROR_METRIC: 0.02},
-        {**base, "mode": "kinetic", "status": "failed", "message": "diverged",
+        {**base, "friction": "switch", "status": "ok", "message": "", ERROR_METRIC: 0.02},
+        {**base, "friction": "kinetic", "status": "failed", "message": "diverged",
          ERROR_METRIC: math.nan},
     ])  # fmt: skip
 
@@ -231,7 +236,7 @@ def test_thresholds_flag_exceeded_bounds_and_failed_runs(tmp_path: Path) -> None
     assert "failed (diverged)" in found[1]
     lenient = write(
         tmp_path,
-        f'[[check]]\nmetric = "{ERROR_METRIC}"\nmax = 0.05\nmodes = ["switch"]\n',
+        f'[[check]]\nmetric = "{ERROR_METRIC}"\nmax = 0.05\nfrictions = ["switch"]\n',
         "l.toml",
     )
     assert violations(load_thresholds(lenient), results_frame()) == []

@@ -17,9 +17,17 @@ import pandas as pd
 import pytest
 from matplotlib.image import imread
 
-from compare.atlas import Axis, reference_rows
-from compare.runner import InputError, OutputError
-from compare.sweep import CELLS_DIR, Sweep, Task, dask_client, load_rows, run_sweep, submit_tasks
+from compare.atlas.cells import Axis, reference_rows
+from compare.atlas.sweep import (
+    CELLS_DIR,
+    Sweep,
+    Task,
+    dask_client,
+    load_rows,
+    run_sweep,
+    submit_tasks,
+)
+from compare.files import InputError, OutputError
 
 BIN = Path(sys.executable).parent
 SWEEP = Sweep(eta=0.2, omega=Axis("Omega", 0.3, 2.5, 6), alpha=Axis("alpha", 0.2, 6.0, 5))
@@ -92,8 +100,9 @@ def test_sweep_on_an_existing_scheduler(tmp_path, loopback_cluster):
 
 
 def test_unreachable_scheduler_is_input_error(tmp_path):
-    with pytest.raises(InputError, match="--scheduler: cannot connect"):
+    with pytest.raises(InputError, match="cannot connect to the scheduler") as info:
         run_sweep(SWEEP, tmp_path, scheduler="tcp://127.0.0.1:9")
+    assert info.value.field == "scheduler"  # the CLI names its flag from it
 
 
 def _cli(*args: str) -> list[str]:
@@ -198,8 +207,9 @@ def test_a_task_that_raises_becomes_failed_rows():
 def test_output_holding_a_sweep_needs_resume(tmp_path):
     tiny = Sweep(eta=0.5, omega=Axis("Omega", 0.5, 1.5, 2), alpha=Axis("alpha", 0.5, 2, 2))
     run_sweep(tiny, tmp_path, workers=1)
-    with pytest.raises(OutputError, match="already holds a sweep; pass --resume"):
+    with pytest.raises(OutputError, match="already holds a sweep; resume it") as info:
         run_sweep(tiny, tmp_path, workers=1)
+    assert info.value.field == "resume"
     other = Sweep(eta=0.6, omega=tiny.omega, alpha=tiny.alpha)
     with pytest.raises(InputError, match=r"holds a different sweep \(differs in eta\)"):
         run_sweep(other, tmp_path, resume=True)
@@ -216,8 +226,12 @@ def test_output_holding_a_sweep_needs_resume(tmp_path):
         (("--eta", "1.5"), "--eta must be in [0, 1], got 1.5"),
         (("--states", "rest,upside-down"), "--states must name some of"),
         (("--engines", "no-such-engine"), "--engines: engine must be one of"),
-        (("--engines", "pymunk", "--dt", "0.01"), "--dt must be at most"),
+        (("--engines", "pymunk", "--dt", "0.01"), "--dt must be in (0, 0.000482] s for pymunk"),
+        (("--engines", "pymunk", "--profile", "best"), "--profile must be one of"),
+        (("--engines", "pymunk", "--friction", "sticky"), "--friction must be one of"),
+        (("--alpha", "1:inf:2"), "--alpha bounds must be finite"),
         (("--workers", "0"), "--workers must be an integer >= 1, got 0"),
+        (("--periods", "0"), "--periods must be in [1, 100000], got 0"),
     ],
 )
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, message):

@@ -1,11 +1,11 @@
 """Benchmark: the exact solver against an event-located `solve_ivp` integration.
 
-Both integrate the same cases; the peer (`compare.ivp_peer`, DOP853 with directional
+Both integrate the same cases; the peer (`compare.event_located`, DOP853 with directional
 terminal events at rtol 1e-10) runs a shorter horizon because it is thousands of times
 slower, so the comparison is per event. Each timing is the median of several repeats in
 one run (the machines are shared and noisy: compare ratios, not absolute figures).
 
-Run with ``stickslip bench reference`` or ``python -m compare.bench_reference``.
+Run with ``stickslip bench reference`` or ``python -m compare.bench.reference_speed``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from reference import Scenario, solve
 
-from .ivp_peer import integrate
+from ..event_located import integrate
 
 __all__ = ["CASES", "BenchRow", "run"]
 

@@ -1,6 +1,6 @@
 """An independent peer of the exact solver: the friction law integrated numerically.
 
-The tests use it as their independent reference; `compare.bench_reference` times the
+The tests use it as their independent reference; `compare.bench.reference_speed` times the
 solver against it.
 
 This module shares no closed form with ``reference.solver``. Every slide is integrated as

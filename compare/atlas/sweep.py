@@ -31,23 +31,22 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from engines.base import MIN_STEPS_PER_NATURAL_PERIOD
-from reference import Scenario
+from reference import REFERENCE, Scenario
 from reference.maps import region
 
-from ._io import atomic_write
-from .atlas import (
+from ..engine_runs import EngineRun
+from ..files import InputError, OutputError, atomic_write, prepare_outputs
+from .cells import (
     INITIAL_STATES,
     REFERENCE_CONFIG,
     Axis,
-    EngineConfig,
     engine_rows,
     reference_rows,
     result_columns,
 )
-from .runner import InputError, OutputError, prepare_outputs
 
 __all__ = [
+    "CELLS_DIR",
     "SPEC_NAME",
     "Sweep",
     "SweepProgress",
@@ -69,40 +68,41 @@ class Sweep:
     eta: float
     omega: Axis
     alpha: Axis
-    engines: tuple[EngineConfig, ...] = ()
+    engines: tuple[EngineRun, ...] = ()
     periods: int = 50
     states: tuple[str, ...] = tuple(INITIAL_STATES)
     max_multiple: int = 8
 
     def validate(self) -> None:
-        """Check every field; raise `InputError` naming the field, expected and actual value."""
-        try:
-            if not (np.isfinite(self.eta) and 0.0 <= self.eta <= 1.0):
-                raise ValueError(f"--eta must be in [0, 1], got {self.eta!r}")
-            self.omega.validate()
-            self.alpha.validate()
-            # every cell has the wiper's block and spring, so one natural period
-            period_n = Scenario.from_dimensionless(alpha=1.0, Omega=1.0, eta=self.eta).period_n
-            dt_max = period_n / MIN_STEPS_PER_NATURAL_PERIOD
-            for config in self.engines:
-                config.validate()
-                if config.dt > dt_max:
-                    raise ValueError(
-                        f"--dt must be at most {dt_max:.3g} s (natural period / "
-                        f"{MIN_STEPS_PER_NATURAL_PERIOD}), "
-                        f"got {config.dt!r}"
-                    )
-            if not 1 <= self.periods <= 100_000:
-                raise ValueError(f"--periods must be in [1, 100000], got {self.periods!r}")
-            unknown = [s for s in self.states if s not in INITIAL_STATES]
-            if unknown or not self.states:
-                raise ValueError(
-                    f"--states must name some of {list(INITIAL_STATES)}, got {list(self.states)}"
-                )
-            if not 1 <= self.max_multiple <= 64:
-                raise ValueError(f"max_multiple must be in [1, 64], got {self.max_multiple!r}")
-        except ValueError as exc:
-            raise InputError(str(exc)) from None
+        """Check every field.
+
+        Raises
+        ------
+        InputError
+            Naming the field (``field``), the expected and the actual value.
+        """
+        if not (np.isfinite(self.eta) and 0.0 <= self.eta <= 1.0):
+            raise InputError(f"eta must be in [0, 1], got {self.eta!r}", field="eta")
+        self.omega.validate()
+        self.alpha.validate()
+        # every cell has the wiper's block and spring: one natural period, one dt bound
+        cell = Scenario.from_dimensionless(alpha=1.0, Omega=1.0, eta=self.eta)
+        for run in self.engines:
+            run.validate(cell)
+        if not 1 <= self.periods <= 100_000:
+            raise InputError(
+                f"periods must be in [1, 100000], got {self.periods!r}", field="periods"
+            )
+        unknown = [s for s in self.states if s not in INITIAL_STATES]
+        if unknown or not self.states:
+            raise InputError(
+                f"states must name some of {list(INITIAL_STATES)}, got {list(self.states)}",
+                field="states",
+            )
+        if not 1 <= self.max_multiple <= 64:
+            raise InputError(
+                f"max_multiple must be in [1, 64], got {self.max_multiple!r}", field="max_multiple"
+            )
 
     def cells(self) -> list[tuple[int, int, float, float]]:
         """Every cell as (i_omega, i_alpha, Omega, alpha)."""
@@ -116,16 +116,16 @@ class Sweep:
         al = self.alpha.values()
         tasks = [
             Task(
-                "reference",
+                REFERENCE,
                 f"omega-{i:04d}",
                 [(i, j, float(o), float(a)) for j, a in enumerate(al)],
             )
             for i, o in enumerate(self.omega.values())
         ]
         tasks += [
-            Task(config.source, f"cell-{i:04d}-{j:04d}", [(i, j, o, a)], config)
+            Task(run.slug, f"cell-{i:04d}-{j:04d}", [(i, j, o, a)], run)
             for i, j, o, a in self.cells()
-            for config in self.engines
+            for run in self.engines
         ]
         return tasks
 
@@ -144,7 +144,7 @@ class Task:
     source: str
     name: str
     cells: list[tuple[int, int, float, float]] = field(hash=False)
-    engine: EngineConfig | None = None
+    engine: EngineRun | None = None
 
     def path(self, out: Path) -> Path:
         """Where the task's rows are stored."""
@@ -243,13 +243,15 @@ def prepare(sweep: Sweep, out: Path, *, resume: bool) -> None:
                 k for k in stored.keys() | current.keys() if stored.get(k) != current.get(k)
             )
             raise InputError(
-                f"--resume: {out} holds a different sweep (differs in {', '.join(diff)}); "
-                "give the same arguments, or choose another --out"
+                f"{out} holds a different sweep (differs in {', '.join(diff)}); "
+                "give the same arguments, or choose another output directory",
+                field="resume",
             )
         return
     if not resume and (spec_path.exists() or (out / CELLS_DIR).exists()):
         raise OutputError(
-            f"{out} already holds a sweep; pass --resume to continue it, or choose another --out"
+            f"{out} already holds a sweep; resume it, or choose another output directory",
+            field="resume",
         )
     prepare_outputs(out, ())
     atomic_write(spec_path, lambda tmp: tmp.write_text(json.dumps(sweep.to_json(), indent=2)))
@@ -315,7 +317,7 @@ def run_sweep(
     sweep.validate()
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):  # fmt: skip
-        raise InputError(f"--workers must be an integer >= 1, got {workers!r}")
+        raise InputError(f"workers must be an integer >= 1, got {workers!r}", field="workers")
     out = Path(out)
     prepare(sweep, out, resume=resume)
     tasks = sweep.tasks()
@@ -369,7 +371,8 @@ class dask_client:
                 self.client = Client(self.scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(
-                    f"--scheduler: cannot connect to {self.scheduler!r} ({exc})"
+                    f"cannot connect to the scheduler {self.scheduler!r} ({exc})",
+                    field="scheduler",
                 ) from None
             return self.client
         n = self.workers if self.workers is not None else (os.cpu_count() or 1)

@@ -8,7 +8,7 @@ restricts the rows it applies to::
     metric = "max_abs_err_xs"        # a metric column
     max = 0.05                  # fail when a matching row exceeds it
     engines = ["mujoco-joint"]  # optional filters: engine variants,
-    modes = ["switch"]          # friction modes,
+    frictions = ["switch"]      # friction modes,
     profiles = ["tuned"]        # profiles,
     scenarios = ["wiper"]       # scenario names
 
@@ -26,16 +26,21 @@ from typing import Any
 
 import pandas as pd
 
-from ._io import read_toml
+from ..files import InputError, read_toml
 
 __all__ = ["Check", "ThresholdError", "load_thresholds", "violations"]
 
 #: Filter field of a check -> results column it selects on.
-FILTERS = {"engines": "variant", "modes": "mode", "profiles": "profile", "scenarios": "scenario"}
+FILTERS = {
+    "engines": "variant",
+    "frictions": "friction",
+    "profiles": "profile",
+    "scenarios": "scenario",
+}
 FIELDS = ("metric", "max", "min", *FILTERS)
 
 
-class ThresholdError(ValueError):
+class ThresholdError(InputError):
     """A threshold file that cannot be read, or a check that names no results column."""
 
 
@@ -130,7 +135,7 @@ def violations(checks: tuple[Check, ...], results: pd.DataFrame) -> list[str]:
         for column, names in check.filters.items():
             rows = rows[rows[column].isin(names)]
         for _, row in rows.iterrows():
-            label = "/".join(str(row[c]) for c in ("scenario", "variant", "mode", "profile"))
+            label = "/".join(str(row[c]) for c in ("scenario", "variant", "friction", "profile"))
             label += f" dt={row['dt']:g}"
             value = row[check.metric]
             if row["status"] != "ok":

@@ -40,7 +40,7 @@ from rerun.components import MarkerShape
 
 from reference import PHASE_NAMES, Trajectory
 
-from .events import EventLike, default_match_window, extract_events, match_events, segment
+from ..events import EventLike, default_match_window, extract_events, match_events, segment
 
 __all__ = [
     "MAX_CURVE_POINTS",

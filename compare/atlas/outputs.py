@@ -9,9 +9,10 @@ from typing import Any
 
 import pandas as pd
 
-from ._io import atomic_write
-from .atlas import INITIAL_STATES, cell_verdicts, engine_agreement, summarize_atlas
-from .atlas_figures import agreement_figure, regime_figure
+from ..files import atomic_write
+from .analysis import cell_verdicts, engine_agreement, summarize_atlas
+from .cells import INITIAL_STATES
+from .figures import agreement_figure, regime_figure
 from .sweep import Sweep
 
 __all__ = ["SweepOutputs", "write_outputs"]

@@ -17,8 +17,8 @@ with the block, spring and load of the wiper blade (section 5) unless it names t
     Omega = 0.5
     eta = 0.6666666666666666
     x0 = 0.5              # initial position [x_s]; default: relative rest on the plate
-    engines = ["pymunk"]  # optional filters; default: every engine, mode and profile
-    modes = ["switch"]
+    engines = ["pymunk"]    # optional filters; default: every engine, friction mode and profile
+    frictions = ["switch"]
     profiles = ["tuned"]
 
 Every problem is reported as a `SuiteError` naming the file, the scenario and the field.
@@ -35,11 +35,10 @@ from pathlib import Path
 from typing import Any
 
 from engines import FRICTION_MODES, PROFILES, REGISTRY
-from engines.base import MIN_STEPS_PER_NATURAL_PERIOD
 from reference import Scenario
 from reference.scenario import WIPER
 
-from ._io import read_toml
+from ..files import InputError, read_toml
 
 __all__ = ["Suite", "SuiteError", "SuiteScenario", "default_suite_path", "load_suite"]
 
@@ -51,7 +50,7 @@ DEFAULTS: dict[str, Any] = {
     "periods": 10.0,
     "dt": [1e-5],
     "engines": None,
-    "modes": None,
+    "frictions": None,
     "profiles": None,
     "mass": WIPER["mass"],
     "stiffness": WIPER["stiffness"],
@@ -64,7 +63,7 @@ SCENARIO_FIELDS = (*REQUIRED, *OPTIONAL, *DEFAULTS)
 TOP_LEVEL = ("name", "description", "defaults", "scenario")
 
 
-class SuiteError(ValueError):
+class SuiteError(InputError):
     """A suite file that cannot be read or does not describe valid scenarios."""
 
 
@@ -85,7 +84,7 @@ class SuiteScenario:
         plate (stick offset lambda = 0).
     dts : tuple of float
         Engine steps [s], finest first.
-    engines, modes, profiles : tuple of str or None
+    engines, frictions, profiles : tuple of str or None
         Filters on the engine variants, friction modes and profiles; None means all.
     """
 
@@ -97,7 +96,7 @@ class SuiteScenario:
     v0: float | None
     dts: tuple[float, ...]
     engines: tuple[str, ...] | None
-    modes: tuple[str, ...] | None
+    frictions: tuple[str, ...] | None
     profiles: tuple[str, ...] | None
 
     @property
@@ -144,8 +143,8 @@ class Suite:
 
 
 def default_suite_path() -> Path:
-    """The default suite shipped with the package (``compare/suites/default.toml``)."""
-    return Path(str(resources.files("compare") / "suites" / "default.toml"))
+    """The default suite shipped with the package (``compare/suite/default.toml``)."""
+    return Path(str(resources.files("compare.suite") / "default.toml"))
 
 
 def load_suite(path: str | Path) -> Suite:
@@ -216,7 +215,7 @@ def _scenario(table: Mapping[str, Any], label: str) -> SuiteScenario:
     num = {
         k: _number(table[k], f"{label}: field {k!r}")
         for k in (*REQUIRED[1:], *DEFAULTS)
-        if k not in ("dt", "engines", "modes", "profiles")
+        if k not in ("dt", "engines", "frictions", "profiles")
     }
     try:
         scenario = Scenario.from_dimensionless(
@@ -232,7 +231,8 @@ def _scenario(table: Mapping[str, Any], label: str) -> SuiteScenario:
         raise SuiteError(f"{label}: {exc}") from None
     if not num["periods"] > 0:
         raise SuiteError(f"{label}: field 'periods' must be > 0, got {num['periods']!r}")
-    dts = _dts(table["dt"], scenario, label)
+    engines = _choices(table["engines"], tuple(REGISTRY), f"{label}: field 'engines'")
+    dts = _dts(table["dt"], scenario, engines or tuple(REGISTRY), label)
     x0, v0 = (
         None if table.get(k) is None else _number(table[k], f"{label}: field {k!r}")
         for k in ("x0", "v0")
@@ -245,24 +245,25 @@ def _scenario(table: Mapping[str, Any], label: str) -> SuiteScenario:
         x0=x0,
         v0=v0,
         dts=dts,
-        engines=_choices(table["engines"], tuple(REGISTRY), f"{label}: field 'engines'"),
-        modes=_choices(table["modes"], FRICTION_MODES, f"{label}: field 'modes'"),
+        engines=engines,
+        frictions=_choices(table["frictions"], FRICTION_MODES, f"{label}: field 'frictions'"),
         profiles=_choices(table["profiles"], PROFILES, f"{label}: field 'profiles'"),
     )
 
 
-def _dts(value: Any, scenario: Scenario, label: str) -> tuple[float, ...]:
+def _dts(value: Any, scenario: Scenario, engines: tuple[str, ...], label: str) -> tuple[float, ...]:
+    """The steps, finest first; each within the bound of every engine that may run them."""
     where = f"{label}: field 'dt'"
     items = value if isinstance(value, list) else [value]
     if not items:
         raise SuiteError(f"{where} must list at least one step, got []")
-    dt_max = scenario.period_n / MIN_STEPS_PER_NATURAL_PERIOD
+    dt_max = min(REGISTRY[name].max_dt(scenario) for name in engines)
     dts = [_number(v, where) for v in items]
     for dt in dts:
         if not 0 < dt <= dt_max:
             raise SuiteError(
-                f"{where} must be in (0, {dt_max:.3g}] s (natural period / "
-                f"{MIN_STEPS_PER_NATURAL_PERIOD}), got {dt!r}"
+                f"{where} must be in (0, {dt_max:.3g}] s (the coarsest step the engines "
+                f"accept for this scenario), got {dt!r}"
             )
     if len(set(dts)) != len(dts):
         raise SuiteError(f"{where} lists a step twice: {dts!r}")

@@ -15,39 +15,28 @@ from typing import Annotated, Any, NoReturn
 
 import pandas as pd
 import typer
-from rich import box
-from rich.console import Console
-from rich.markup import escape
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
-from rich.progress import Progress as RichBar
-from rich.table import Table
 
-from engines import REGISTRY
 from reference import solve
-from reference.maps import REGION_NAMES, region
 
-from . import report
-from .atlas import INITIAL_STATES, Axis, EngineConfig
-from .recording import write_recording
-from .runner import (
-    InputError,
-    OutputError,
-    Outputs,
-    horizon,
-    prepare_outputs,
-    run_suite,
-    time_grid,
+from ..atlas.cells import INITIAL_STATES, Axis
+from ..atlas.outputs import write_outputs
+from ..atlas.sweep import CELLS_DIR, Sweep, run_sweep
+from ..engine_runs import EngineRun, expand, installed_engines
+from ..files import InputError, prepare_outputs
+from ..suite import report
+from ..suite.recording import write_recording
+from ..suite.run import Outputs, horizon, run_suite, time_grid
+from ..suite.suite_file import Suite, default_suite_path, load_suite, parse_suite
+from ..suite.thresholds import Check, load_thresholds, violations
+from .render import (
+    SuiteBar,
+    SweepBar,
+    err_console,
+    out_console,
+    print_atlas,
+    print_events,
+    print_ranking,
 )
-from .suite import Suite, SuiteError, SuiteScenario, default_suite_path, load_suite, parse_suite
-from .sweep import CELLS_DIR, Sweep, Task, run_sweep
-from .sweep_outputs import write_outputs
-from .thresholds import Check, ThresholdError, load_thresholds, violations
 
 __all__ = ["app", "bench_app"]
 
@@ -62,12 +51,27 @@ app = typer.Typer(
 bench_app = typer.Typer(help="Benchmarks of the reference and the engines.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
 
-out_console = Console()
-err_console = Console(stderr=True)
-
 EXIT_THRESHOLD = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+
+
+#: The flag of each argument the library names in an `InputError` (its ``field``).
+FLAGS = {
+    "alpha": "--alpha",
+    "Omega": "--omega",
+    "eta": "--eta",
+    "periods": "--periods",
+    "dt": "--dt",
+    "engines": "--engines",
+    "friction": "--friction",
+    "profile": "--profile",
+    "states": "--states",
+    "workers": "--workers",
+    "scheduler": "--scheduler",
+    "resume": "--resume",
+    "out": "--out",
+}
 
 
 def _fail(message: str) -> NoReturn:
@@ -76,46 +80,15 @@ def _fail(message: str) -> NoReturn:
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
-def _progress_bar(label: str) -> RichBar:
-    """A progress bar on stderr: label, bar, done/total, elapsed, remaining."""
-    return RichBar(
-        TextColumn(label),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-    )
-
-
-class _Bars:
-    """The runner's `Progress`, drawn as a rich progress bar on stderr.
-
-    The bar appears only once the runner has checked its input and starts the runs, so a
-    bad-input message stays alone on stderr.
-    """
-
-    def __init__(self) -> None:
-        self.bar = _progress_bar("{task.description}")
-        self.task = self.bar.add_task("starting", total=None)
-
-    def start(self, total: int) -> None:
-        self.bar.update(self.task, total=total)
-        self.bar.start()
-
-    def running(self, label: str) -> None:
-        self.bar.update(self.task, description=label)
-
-    def finished(self, row: dict[str, Any]) -> None:
-        self.bar.advance(self.task)
-        if row["status"] != "ok":
-            self.bar.console.print(
-                f"[yellow]failed[/] {row['scenario']} {row['variant']} {row['mode']}/"
-                f"{row['profile']} dt={row['dt']:g}: {escape(str(row['message']))}"
-            )
-
-    def stop(self) -> None:
-        self.bar.stop()
+def _fail_input(exc: InputError) -> NoReturn:
+    """Report ``exc`` naming the command line's flag for its field (``--eta must be ...``)."""
+    message, field = str(exc), exc.field
+    flag = FLAGS.get(field or "")
+    if field is not None and flag is not None:
+        message = (
+            flag + message[len(field) :] if message.startswith(field) else f"{flag}: {message}"
+        )
+    _fail(message)
 
 
 def _engines(value: str | None) -> list[str] | None:
@@ -126,48 +99,30 @@ def _run(suite: Suite, engines: str | None, out: Path, fail_on: Path | None) -> 
     """Run ``suite`` into ``out``, print the ranking, and exit with the right status."""
     try:
         checks: tuple[Check, ...] = () if fail_on is None else load_thresholds(fail_on)
-        bars = _Bars()
+        bar = SuiteBar()
         try:
-            done = run_suite(suite, out, engines=_engines(engines), progress=bars)
+            done = run_suite(suite, out, engines=_engines(engines), progress=bar)
         finally:
-            bars.stop()
-    except (InputError, ThresholdError) as exc:
-        _fail(str(exc))
+            bar.stop()
+    except InputError as exc:
+        _fail_input(exc)
     except KeyboardInterrupt:
         results = Outputs.for_suite(suite, out).results
         rows = len(pd.read_parquet(results)) if results.exists() else 0
         typer.echo(f"stickslip: interrupted; {rows} finished rows kept in {results}", err=True)
         raise typer.Exit(EXIT_INTERRUPTED) from None
-    _print_ranking(done.results)
+    print_ranking(done.results)
     o = done.outputs
     out_console.print(f"results: {o.results}\nreport: {o.report}\nrecordings: {o.directory}/*.rrd")
     if checks:
         try:
             broken = violations(checks, done.results)
-        except ThresholdError as exc:
-            _fail(str(exc))
+        except InputError as exc:
+            _fail_input(exc)
         for line in broken:
             typer.echo(f"threshold exceeded: {line}", err=True)
         if broken:
             raise typer.Exit(EXIT_THRESHOLD)
-
-
-def _print_ranking(results: pd.DataFrame) -> None:
-    ranked = report.ranking(results)
-    table = Table(
-        title=f"engines ranked by median {report.ERROR_METRIC} (x_s), best first",
-        box=box.SIMPLE_HEAD,
-    )
-    for name in ("variant", "mode", "profile"):
-        table.add_column(name, no_wrap=True)
-    for name in ("runs", "failed", "median", "max", "wall s"):
-        table.add_column(name, justify="right", no_wrap=True)
-    for _, r in ranked.iterrows():
-        table.add_row(
-            r["variant"], r["mode"], r["profile"], str(r["runs"]), str(r["failed"]),
-            f"{r['err_median']:.2g}", f"{r['err_max']:.2g}", f"{r['wall_time']:.3g}",
-        )  # fmt: skip
-    out_console.print(table)
 
 
 def _one_scenario(name: str, fields: dict[str, Any]) -> Suite:
@@ -176,8 +131,8 @@ def _one_scenario(name: str, fields: dict[str, Any]) -> Suite:
         return parse_suite(
             {"name": name, "scenario": [{"name": name, **given}]}, source="command line"
         )
-    except SuiteError as exc:
-        _fail(str(exc))
+    except InputError as exc:
+        _fail_input(exc)
 
 
 # --- commands ------------------------------------------------------------------------------
@@ -211,8 +166,8 @@ def suite_command(
     """Run every scenario of a suite on the engines; write results, report, recordings."""
     try:
         chosen = load_suite(suite if suite is not None else default_suite_path())
-    except SuiteError as exc:
-        _fail(str(exc))
+    except InputError as exc:
+        _fail_input(exc)
     _run(chosen, engines, out, fail_on)
 
 
@@ -273,7 +228,7 @@ def solve_command(
     ).scenarios[0]
     png, rrd = (None, None) if out is None else _solve_outputs(out)
     sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
-    _print_events(spec, sol.events, max_events)
+    print_events(spec, sol.events, max_events)
     if png is not None and rrd is not None:
         fig = report.reference_figure(spec, sol)
         png.write_bytes(base64.b64decode(fig.png))
@@ -286,112 +241,24 @@ def _solve_outputs(out: Path) -> tuple[Path, Path]:
     png, rrd = out / "reference.png", out / "reference.rrd"
     try:
         prepare_outputs(out, (png, rrd))
-    except OutputError as exc:
-        _fail(str(exc))
+    except InputError as exc:
+        _fail_input(exc)
     return png, rrd
-
-
-def _print_events(spec: SuiteScenario, events: Any, limit: int) -> None:
-    s = spec.scenario
-    code = int(region(alpha=s.alpha, Omega=s.Omega, eta=s.eta))
-    kinds = [e.kind for e in events]
-    counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("slip", "stick", "reversal"))
-    table = Table(title=f"events of the exact solution ({counts})")
-    for col in ("#", "t (s)", "t / T_n", "kind", "x (x_s)", "v (x_s omega)"):
-        table.add_column(col, justify="left" if col == "kind" else "right")
-    for i, e in enumerate(events[:limit]):
-        table.add_row(
-            str(i + 1),
-            f"{e.t:.6g}",
-            f"{e.t / s.period_n:.4f}",
-            e.kind,
-            f"{e.x / s.x_s:.5g}",
-            f"{e.v / (s.x_s * s.omega_n):.5g}",
-        )
-    out_console.print(
-        f"alpha = {s.alpha:g}, Omega = {s.Omega:g}, eta = {s.eta:g}: region {code} "
-        f"({REGION_NAMES[code]}); {spec.periods:g} plate periods = {spec.t_end:.6g} s"
-    )
-    out_console.print(table)
-    if len(events) > limit:
-        out_console.print(f"... {len(events) - limit} more events (--max-events)")
 
 
 def _sweep_engines(
     engines: str | None, friction: list[str] | None, profile: list[str], dt: list[float]
-) -> tuple[EngineConfig, ...]:
-    """Every (variant, mode, profile, dt) combination the engine supports; a mode a
+) -> tuple[EngineRun, ...]:
+    """Every (variant, friction, profile, dt) run the named engines support; a mode a
     variant lacks is skipped with a note. Without ``friction`` each variant runs its
     `default_friction` (native, else the emulated switch)."""
-    names = _engines(engines) or []
-    configs = []
-    for name in names:
-        if name not in REGISTRY:
-            _fail(f"--engines: engine must be one of {sorted(REGISTRY)}, got {name!r}")
-        if not REGISTRY[name].available():
-            _fail(f"--engines: {name} is not installed ({REGISTRY[name].distribution})")
-        modes = REGISTRY[name].capabilities.friction_modes
-        for mode in friction or [REGISTRY[name].default_friction]:
-            if mode not in modes:
-                err_console.print(f"note: {name} has no friction mode {mode!r}; skipped")
-                continue
-            configs += [EngineConfig(name, mode, p, step) for p in profile for step in dt]
-    if names and not configs:
-        _fail(f"--friction: none of {friction} is a mode of {names}")
-    return tuple(configs)
-
-
-class _SweepBar:
-    """`SweepProgress` as a rich progress bar on stderr."""
-
-    def __init__(self) -> None:
-        self.bar = _progress_bar("atlas tasks")
-        self.task = self.bar.add_task("atlas", total=None)
-        self.started = False
-
-    def start(self, total: int, done: int) -> None:
-        self.bar.update(self.task, total=total, completed=done)
-        self.bar.start()
-        self.started = True
-
-    def stop(self) -> None:
-        if self.started:  # a bar never started would still print an empty line
-            self.bar.stop()
-
-    def finished(self, task: Task, rows: list[dict[str, Any]]) -> None:
-        self.bar.advance(self.task)
-        errors = [r["error"] for r in rows if r["regime"] == "failed"]
-        if errors:
-            self.bar.console.print(
-                f"[yellow]failed[/] {task.source} {task.name}: {escape(str(errors[0]))}"
-            )
-
-
-def _print_atlas(summary: dict[str, Any]) -> None:
-    table = Table(
-        title="regime atlas: cells that agree with, contradict or leave undecided the "
-        "analytic regions of Fig. 4 (bist: bistable cells); states in the reference's "
-        "regime (all; of those both settled)",
-        box=box.SIMPLE_HEAD,
-    )
-    table.add_column("source", overflow="fold", min_width=14)
-    for name in ("cells", "settled", "agree", "contra", "undec", "bist", "vs ref"):
-        table.add_column(name, justify="right", no_wrap=True)
-    for source, e in summary["sources"].items():
-        v = e["verdicts"]
-        agreement = e.get("agreement")
-        table.add_row(
-            source, str(e["cells"]), f"{100 * e['settled_share']:.0f} %",
-            str(v.get("agrees", 0)), str(v.get("contradicts", 0)), str(v.get("undecided", 0)),
-            str(sum(e["bistable_cells_by_region"].values())),
-            "" if agreement is None else f"{100 * agreement:.0f}; "
-            f"{100 * e['agreement_when_both_settled']:.0f} %",
-        )  # fmt: skip
-    out_console.print(table)
-    seconds = ", ".join(
-        f"{source} {e['median_seconds_per_cell']:.2g} s" for source, e in summary["sources"].items()
-    )
-    out_console.print(f"compute per cell (median): {seconds}")
+    names = installed_engines(_engines(engines) or [])
+    runs, skipped = expand(names, frictions=friction or "default", profiles=profile, dts=dt)
+    for name, mode in skipped:
+        err_console.print(f"note: {name} has no friction mode {mode!r}; skipped")
+    if names and not runs:
+        _fail(f"--friction: none of {friction} is a mode of {list(names)}")
+    return tuple(runs)
 
 
 @app.command("sweep")
@@ -446,21 +313,21 @@ def sweep_command(
             periods=periods,
             states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
         )
-        bar = _SweepBar()
+        bar = SweepBar()
         try:
             rows = run_sweep(sweep, out, scheduler=scheduler, resume=resume, workers=workers,
                              progress=bar)  # fmt: skip
         finally:
             bar.stop()
-    except (ValueError, InputError) as exc:
-        _fail(str(exc))
+    except InputError as exc:
+        _fail_input(exc)
     except KeyboardInterrupt:
         kept = len(list((out / CELLS_DIR).glob("*/*.parquet")))
         typer.echo(f"stickslip: interrupted; {kept} finished tasks kept in {out / CELLS_DIR}; "
                    "rerun with --resume to continue", err=True)  # fmt: skip
         raise typer.Exit(EXIT_INTERRUPTED) from None
     written = write_outputs(sweep, rows, out)
-    _print_atlas(written.summary)
+    print_atlas(written.summary)
     figures = "\n".join(f"figure: {f}" for f in written.figures)
     out_console.print(f"rows: {out / CELLS_DIR}/\nsummary: {written.summary_path}\n{figures}")
 
@@ -481,17 +348,17 @@ def view_command(
 @bench_app.command("reference")
 def bench_reference_cmd() -> None:
     """Time the exact solver against an event-located solve_ivp peer (per event)."""
-    from . import bench_reference
+    from ..bench import reference_speed
 
-    bench_reference.main()
+    reference_speed.main()
 
 
 @bench_app.command("engines")
 def bench_engines_cmd() -> None:
     """Steps per second of each adapter next to the bare engine on the same model."""
-    from . import bench_engines
+    from ..bench import engine_speed
 
-    bench_engines.main()
+    engine_speed.main()
 
 
 @bench_app.command("atlas")
@@ -499,6 +366,6 @@ def bench_atlas_cmd(
     cells: Annotated[int, typer.Option("--cells", help="Cells per axis.", min=2)] = 200,
 ) -> None:
     """Time the reference atlas (cells x cells, 50 periods) on the default LocalCluster."""
-    from . import bench_atlas
+    from ..bench import atlas_speed
 
-    bench_atlas.main(cells)
+    atlas_speed.main(cells)

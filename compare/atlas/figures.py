@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 
 from reference.maps import f0, g0
 
-from ._io import atomic_write
-from .atlas import Axis
+from ..files import atomic_write
+from .cells import Axis
 
 __all__ = ["OUTCOMES", "agreement_figure", "regime_figure"]
 

@@ -25,11 +25,11 @@ from engines import REGISTRY
 from reference import Scenario, Solution, Trajectory, solve
 from reference.maps import REGION_NAMES, f0, g0, region
 
-from ._io import atomic_write
-from .metrics import spectrum
+from ..files import atomic_write
+from ..metrics import spectrum
 
 if TYPE_CHECKING:
-    from .suite import Suite, SuiteScenario
+    from .suite_file import Suite, SuiteScenario
 
 __all__ = [
     "ERROR_METRIC",
@@ -49,7 +49,7 @@ ERROR_METRIC = "max_abs_err_xs"
 KEY_COLUMNS = (
     "scenario",
     "variant",
-    "mode",
+    "friction",
     "profile",
     "dt",
     "status",
@@ -287,10 +287,11 @@ def error_vs_dt_figure(name: str, results: pd.DataFrame) -> Figure | None:
     fig = MplFigure(layout="constrained", figsize=(11, 4))
     variants = sorted(rows["variant"].unique())
     colors = {v: f"C{i}" for i, v in enumerate(variants)}
-    styles = dict(zip(sorted(rows["mode"].unique()), ("-", "--", ":", "-."), strict=False))
+    styles = dict(zip(sorted(rows["friction"].unique()), ("-", "--", ":", "-."), strict=False))
     for i, profile in enumerate(("tuned", "default")):
         ax = fig.add_subplot(1, 2, i + 1)
-        for (variant, mode), grp in rows[rows["profile"] == profile].groupby(["variant", "mode"]):
+        of_profile = rows[rows["profile"] == profile]
+        for (variant, mode), grp in of_profile.groupby(["variant", "friction"]):
             grp = grp.sort_values("dt")
             ax.loglog(
                 grp["dt"],
@@ -323,7 +324,7 @@ def ranking(results: pd.DataFrame) -> pd.DataFrame:
     err = results.get(ERROR_METRIC, pd.Series(np.nan, index=results.index)).astype(float)
     err = err.where(results["status"] == "ok", np.inf)
     frame = results.assign(_err=err, _failed=results["status"] != "ok")
-    table = frame.groupby(["variant", "mode", "profile"], as_index=False).agg(
+    table = frame.groupby(["variant", "friction", "profile"], as_index=False).agg(
         runs=("status", "size"),
         failed=("_failed", "sum"),
         err_median=("_err", "median"),

@@ -1,12 +1,11 @@
 """Engine benchmark: steps per second of each adapter next to its bare engine, one run.
 
-``python -m compare.bench_engines`` times every registered adapter that can time its bare
-engine (a ``bare_steps_per_second`` method: the same model stepped the leanest way; the
-Drake variants have none: their cost is the integrator's, not the adapter's) in each of
-the given modes it has, on the
-stick-slip case (alpha = 3, Omega = 0.5, eta = 2/3) over 20 plate periods at dt = 1e-5 s,
-and prints the overhead ratio bare / adapter. Bars (issue 3): at most 1.3 for constant
-friction, at most 2 for ``"switch"``.
+``python -m compare.bench.engine_speed`` times every registered adapter that can time its
+bare engine (`engines.Engine.has_bare_benchmark`: the same model stepped the leanest way;
+the Drake variants have none: their cost is the integrator's, not the adapter's) in each
+of the given modes it has, on the stick-slip case (alpha = 3, Omega = 0.5, eta = 2/3) over
+20 plate periods at dt = 1e-5 s, and prints the overhead ratio bare / adapter. Bars
+(issue 3): at most 1.3 for constant friction, at most 2 for ``"switch"``.
 """
 
 from __future__ import annotations
@@ -30,13 +29,14 @@ def bench_engines(
     t_end = periods * s.period_b
     rows = []
     for name, engine in REGISTRY.items():
-        bare_rate = getattr(engine, "bare_steps_per_second", None)
-        if bare_rate is None:
+        if not engine.has_bare_benchmark:
             continue
         for profile in ("tuned", "default"):
             for mode in (m for m in modes if m in engine.capabilities.friction_modes):
                 bare = max(
-                    bare_rate(s, t_end=t_end, dt=dt, friction=mode, profile=profile)
+                    engine.bare_steps_per_second(
+                        s, t_end=t_end, dt=dt, friction=mode, profile=profile
+                    )
                     for _ in range(REPEATS)
                 )
                 adapter = 0.0

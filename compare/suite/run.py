@@ -11,9 +11,8 @@ recording per scenario and, at the end, the HTML report complete the output dire
 from __future__ import annotations
 
 import math
-import tempfile
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -21,41 +20,29 @@ from typing import Any, Protocol
 import numpy as np
 import pandas as pd
 
-from engines import PROFILES, REGISTRY
+from engines import PROFILES
 from reference import Solution, Trajectory, solve
 from reference.maps import region
 
+from ..engine_runs import EngineRun, expand, installed_engines
+from ..files import atomic_write, prepare_outputs
+from ..metrics import summarize
 from . import report
-from ._io import atomic_write
-from .metrics import summarize
 from .recording import write_recording
-from .suite import Suite, SuiteScenario
+from .suite_file import Suite, SuiteScenario
 
 __all__ = [
-    "InputError",
-    "Job",
-    "OutputError",
     "Outputs",
     "Progress",
     "ResultsFile",
     "horizon",
     "plan",
-    "prepare_outputs",
     "run_suite",
-    "select_engines",
     "time_grid",
 ]
 
 RESULTS_NAME = "results.parquet"
 REPORT_NAME = "report.html"
-
-
-class InputError(ValueError):
-    """A request the runner cannot carry out: an unknown or missing engine, a bad output."""
-
-
-class OutputError(InputError):
-    """An output directory that cannot be written, or outputs that already exist there."""
 
 
 class Progress(Protocol):
@@ -83,21 +70,6 @@ class _Silent:
 
 
 @dataclass(frozen=True)
-class Job:
-    """One engine run of a scenario."""
-
-    variant: str
-    mode: str
-    profile: str
-    dt: float
-
-    @property
-    def label(self) -> str:
-        """Short description, e.g. ``pymunk switch/tuned dt=1e-05``."""
-        return f"{self.variant} {self.mode}/{self.profile} dt={self.dt:g}"
-
-
-@dataclass(frozen=True)
 class Outputs:
     """Where a suite's files go."""
 
@@ -118,29 +90,6 @@ class Outputs:
         prepare_outputs(self.directory, (self.results, self.report, *self.recordings.values()))
 
 
-def prepare_outputs(directory: Path, paths: Iterable[Path]) -> None:
-    """Create ``directory`` and make sure it is writable and that no path of ``paths`` exists.
-
-    Raises
-    ------
-    OutputError
-        When the directory cannot be created or written, or an output file exists
-        (nothing is ever overwritten).
-    """
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=directory):
-            pass
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise OutputError(f"output directory {directory} is not writable ({reason})") from None
-    for path in paths:
-        if path.exists():
-            raise OutputError(
-                f"{path} already exists; remove it or choose another output directory"
-            )
-
-
 class ResultsFile:
     """``results.parquet``, rewritten atomically after every appended row."""
 
@@ -158,38 +107,16 @@ class ResultsFile:
         return pd.DataFrame(self.rows)
 
 
-def select_engines(names: Sequence[str] | None) -> tuple[str, ...]:
-    """The engine variants to run: ``names`` checked, or every installed one.
-
-    Raises
-    ------
-    InputError
-        For a name that is not registered or an engine that is not installed.
-    """
-    if names is None:
-        return tuple(n for n, e in REGISTRY.items() if e.available())
-    for name in names:
-        if name not in REGISTRY:
-            raise InputError(f"unknown engine {name!r}; valid: {', '.join(sorted(REGISTRY))}")
-        if not REGISTRY[name].available():
-            raise InputError(f"engine {name!r} is not installed ({REGISTRY[name].distribution})")
-    return tuple(dict.fromkeys(names))
-
-
-def plan(spec: SuiteScenario, engines: Sequence[str]) -> list[Job]:
+def plan(spec: SuiteScenario, engines: Sequence[str]) -> list[EngineRun]:
     """Every run of ``spec`` on ``engines``, after the scenario's own filters."""
-    jobs: list[Job] = []
-    for variant in engines:
-        if spec.engines is not None and variant not in spec.engines:
-            continue
-        for mode in REGISTRY[variant].capabilities.friction_modes:
-            if spec.modes is not None and mode not in spec.modes:
-                continue
-            for profile in PROFILES:
-                if spec.profiles is not None and profile not in spec.profiles:
-                    continue
-                jobs.extend(Job(variant, mode, profile, dt) for dt in spec.dts)
-    return jobs
+    variants = [v for v in engines if spec.engines is None or v in spec.engines]
+    runs, _ = expand(
+        variants,
+        frictions="all" if spec.frictions is None else spec.frictions,
+        profiles=spec.profiles or PROFILES,
+        dts=spec.dts,
+    )
+    return runs
 
 
 @dataclass
@@ -229,15 +156,19 @@ def run_suite(
     Raises
     ------
     InputError
-        For an unknown or uninstalled engine.
+        For an unknown or uninstalled engine (``field = "engines"``), or a scenario's dt
+        above an engine's bound (``field = "dt"``).
     OutputError
         When the output directory cannot be written or already holds an output.
     """
     progress = progress or _Silent()
-    chosen = select_engines(engines)
+    chosen = installed_engines(engines)
     outputs = Outputs.for_suite(suite, out_dir)
     outputs.prepare()
     plans = [(spec, plan(spec, chosen)) for spec in suite.scenarios]
+    for spec, jobs in plans:
+        for job in jobs:
+            job.validate(spec.scenario)
     progress.start(sum(len(jobs) for _, jobs in plans))
     table = ResultsFile(outputs.results)
     figures: dict[str, list[report.Figure]] = {}
@@ -287,25 +218,18 @@ def _scenario_columns(suite: Suite, spec: SuiteScenario, solve_time: float) -> d
     }
 
 
-def _run_job(spec: SuiteScenario, sol: Solution, job: Job) -> tuple[Trajectory, dict[str, Any]]:
-    engine = REGISTRY[job.variant]
-    run = engine.simulate(
-        spec.scenario,
-        t_end=spec.t_end,
-        dt=job.dt,
-        x0=spec.x0_si,
-        v0=spec.v0_si,
-        friction=job.mode,
-        profile=job.profile,
-    )
+def _run_job(
+    spec: SuiteScenario, sol: Solution, job: EngineRun
+) -> tuple[Trajectory, dict[str, Any]]:
+    run = job.simulate(spec.scenario, t_end=spec.t_end, x0=spec.x0_si, v0=spec.v0_si)
     row: dict[str, Any] = {
         "engine": run.run.engine,
         "variant": job.variant,
-        "mode": job.mode,
+        "friction": job.friction,
         "profile": job.profile,
         "dt": job.dt,
         "steps": run.run.steps,
-        "version": engine.version,
+        "version": run.run.version,
         "wall_time": run.run.wall_time,
         "status": run.status,
         "message": run.message,

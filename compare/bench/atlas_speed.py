@@ -1,13 +1,13 @@
 """Benchmark: the reference atlas end to end, on the default LocalCluster.
 
 The issue's bar: 200 x 200 cells over Omega 0.05..3, alpha 0.1..20, every initial state of
-`compare.atlas.INITIAL_STATES` (4 in every cell, the sliding cycle's where it exists), up
+`compare.atlas.cells.INITIAL_STATES` (4 in every cell, the sliding cycle's where it exists), up
 to 50 surface periods each, in under 60 s on a 2-core machine. The time is the wall time
 of `run_sweep` -- cluster start, tasks, the Parquet files, reading them back -- measured at
 eta = 0.85 and 0.2 (the two panels of the paper's Fig. 4); the analysis and figures that
 follow are timed apart.
 
-Run with ``stickslip bench atlas`` or ``python -m compare.bench_atlas``.
+Run with ``stickslip bench atlas`` or ``python -m compare.bench.atlas_speed``.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .atlas import Axis
-from .sweep import Sweep, run_sweep
-from .sweep_outputs import write_outputs
+from ..atlas.cells import Axis
+from ..atlas.outputs import write_outputs
+from ..atlas.sweep import Sweep, run_sweep
 
 __all__ = ["AtlasTiming", "run"]
 

@@ -1,0 +1,187 @@
+"""What the command line draws: progress bars on stderr, result tables on stdout.
+
+The runners report progress through small protocols (`compare.suite.run.Progress`,
+`compare.atlas.sweep.SweepProgress`); the classes here draw them with rich. Tables print
+what a finished run returned; nothing here computes a result.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import pandas as pd
+from rich import box
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.progress import Progress as RichBar
+from rich.table import Table
+
+from reference import Event
+from reference.maps import REGION_NAMES, region
+
+from ..atlas.sweep import Task
+from ..suite import report
+from ..suite.suite_file import SuiteScenario
+
+__all__ = [
+    "SuiteBar",
+    "SweepBar",
+    "err_console",
+    "out_console",
+    "print_atlas",
+    "print_events",
+    "print_ranking",
+]
+
+out_console = Console()
+err_console = Console(stderr=True)
+
+
+def _progress_bar(label: str) -> RichBar:
+    """A progress bar on stderr: label, bar, done/total, elapsed, remaining."""
+    return RichBar(
+        TextColumn(label),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+    )
+
+
+class SuiteBar:
+    """The suite runner's `Progress`, drawn as a rich progress bar on stderr.
+
+    The bar appears only once the runner has checked its input and starts the runs, so a
+    bad-input message stays alone on stderr.
+    """
+
+    def __init__(self) -> None:
+        self.bar = _progress_bar("{task.description}")
+        self.task = self.bar.add_task("starting", total=None)
+
+    def start(self, total: int) -> None:
+        self.bar.update(self.task, total=total)
+        self.bar.start()
+
+    def running(self, label: str) -> None:
+        self.bar.update(self.task, description=label)
+
+    def finished(self, row: dict[str, Any]) -> None:
+        self.bar.advance(self.task)
+        if row["status"] != "ok":
+            self.bar.console.print(
+                f"[yellow]failed[/] {row['scenario']} {row['variant']} {row['friction']}/"
+                f"{row['profile']} dt={row['dt']:g}: {escape(str(row['message']))}"
+            )
+
+    def stop(self) -> None:
+        self.bar.stop()
+
+
+class SweepBar:
+    """The sweep's `SweepProgress` as a rich progress bar on stderr."""
+
+    def __init__(self) -> None:
+        self.bar = _progress_bar("atlas tasks")
+        self.task = self.bar.add_task("atlas", total=None)
+        self.started = False
+
+    def start(self, total: int, done: int) -> None:
+        self.bar.update(self.task, total=total, completed=done)
+        self.bar.start()
+        self.started = True
+
+    def stop(self) -> None:
+        if self.started:  # a bar never started would still print an empty line
+            self.bar.stop()
+
+    def finished(self, task: Task, rows: list[dict[str, Any]]) -> None:
+        self.bar.advance(self.task)
+        errors = [r["error"] for r in rows if r["regime"] == "failed"]
+        if errors:
+            self.bar.console.print(
+                f"[yellow]failed[/] {task.source} {task.name}: {escape(str(errors[0]))}"
+            )
+
+
+def print_ranking(results: pd.DataFrame) -> None:
+    """The engine ranking of a finished suite (`compare.suite.report.ranking`)."""
+    ranked = report.ranking(results)
+    table = Table(
+        title=f"engines ranked by median {report.ERROR_METRIC} (x_s), best first",
+        box=box.SIMPLE_HEAD,
+    )
+    for name in ("variant", "friction", "profile"):
+        table.add_column(name, no_wrap=True)
+    for name in ("runs", "failed", "median", "max", "wall s"):
+        table.add_column(name, justify="right", no_wrap=True)
+    for _, r in ranked.iterrows():
+        table.add_row(
+            r["variant"], r["friction"], r["profile"], str(r["runs"]), str(r["failed"]),
+            f"{r['err_median']:.2g}", f"{r['err_max']:.2g}", f"{r['wall_time']:.3g}",
+        )  # fmt: skip
+    out_console.print(table)
+
+
+def print_events(spec: SuiteScenario, events: Sequence[Event], limit: int) -> None:
+    """The first ``limit`` events of an exact solution, with the scenario's region."""
+    s = spec.scenario
+    code = int(region(alpha=s.alpha, Omega=s.Omega, eta=s.eta))
+    kinds = [e.kind for e in events]
+    counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("slip", "stick", "reversal"))
+    table = Table(title=f"events of the exact solution ({counts})")
+    for col in ("#", "t (s)", "t / T_n", "kind", "x (x_s)", "v (x_s omega)"):
+        table.add_column(col, justify="left" if col == "kind" else "right")
+    for i, e in enumerate(events[:limit]):
+        table.add_row(
+            str(i + 1),
+            f"{e.t:.6g}",
+            f"{e.t / s.period_n:.4f}",
+            e.kind,
+            f"{e.x / s.x_s:.5g}",
+            f"{e.v / (s.x_s * s.omega_n):.5g}",
+        )
+    out_console.print(
+        f"alpha = {s.alpha:g}, Omega = {s.Omega:g}, eta = {s.eta:g}: region {code} "
+        f"({REGION_NAMES[code]}); {spec.periods:g} plate periods = {spec.t_end:.6g} s"
+    )
+    out_console.print(table)
+    if len(events) > limit:
+        out_console.print(f"... {len(events) - limit} more events (--max-events)")
+
+
+def print_atlas(summary: dict[str, Any]) -> None:
+    """The per-source table of an atlas summary (`compare.atlas.analysis.summarize_atlas`)."""
+    table = Table(
+        title="regime atlas: cells that agree with, contradict or leave undecided the "
+        "analytic regions of Fig. 4 (bist: bistable cells); states in the reference's "
+        "regime (all; of those both settled)",
+        box=box.SIMPLE_HEAD,
+    )
+    table.add_column("source", overflow="fold", min_width=14)
+    for name in ("cells", "settled", "agree", "contra", "undec", "bist", "vs ref"):
+        table.add_column(name, justify="right", no_wrap=True)
+    for source, e in summary["sources"].items():
+        v = e["verdicts"]
+        agreement = e.get("agreement")
+        table.add_row(
+            source, str(e["cells"]), f"{100 * e['settled_share']:.0f} %",
+            str(v.get("agrees", 0)), str(v.get("contradicts", 0)), str(v.get("undecided", 0)),
+            str(sum(e["bistable_cells_by_region"].values())),
+            "" if agreement is None else f"{100 * agreement:.0f}; "
+            f"{100 * e['agreement_when_both_settled']:.0f} %",
+        )  # fmt: skip
+    out_console.print(table)
+    seconds = ", ".join(
+        f"{source} {e['median_seconds_per_cell']:.2g} s" for source, e in summary["sources"].items()
+    )
+    out_console.print(f"compute per cell (median): {seconds}")

@@ -1,0 +1,194 @@
+"""Engine runs: which engine variant, friction mode, profile and step a comparison runs.
+
+`EngineRun` is the one description of an engine run that the suite, the atlas and the
+command line share, and `EngineRun.validate` the one check of it; `installed_engines` is
+the one check of a list of engine names, and `expand` the one way a request ("these
+engines, these modes, these profiles, these steps") becomes runs. Every problem is an
+`InputError` whose ``field`` names the argument (``engines``, ``friction``, ``profile``,
+``dt``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine, get
+from reference import Scenario, Trajectory
+
+from .files import InputError
+
+__all__ = ["EngineRun", "expand", "installed_engines"]
+
+
+@dataclass(frozen=True)
+class EngineRun:
+    """One engine configuration: variant, friction mode, profile and step.
+
+    Attributes
+    ----------
+    variant : str
+        The engine variant, a name of `engines.REGISTRY` (e.g. ``"mujoco-joint"``).
+    friction : str
+        The friction mode, one of the variant's ``capabilities.friction_modes``.
+    profile : str
+        ``"default"`` (what a new user of the engine gets) or ``"tuned"``.
+    dt : float
+        The engine step [s].
+    """
+
+    variant: str
+    friction: str
+    profile: str = "tuned"
+    dt: float = 1e-5
+
+    @property
+    def engine(self) -> Engine:
+        """The adapter of `variant`."""
+        return REGISTRY[self.variant]
+
+    @property
+    def label(self) -> str:
+        """Short description, e.g. ``pymunk switch/tuned dt=1e-05``."""
+        return f"{self.variant} {self.friction}/{self.profile} dt={self.dt:g}"
+
+    @property
+    def slug(self) -> str:
+        """A file-name-safe name, e.g. ``pymunk_switch_tuned_1e-05``."""
+        return f"{self.variant}_{self.friction}_{self.profile}_{self.dt:g}"
+
+    def validate(self, scenario: Scenario) -> None:
+        """Check that the run can be made on ``scenario``.
+
+        Raises
+        ------
+        InputError
+            The variant is not registered or not installed, the engine lacks the friction
+            mode, the profile is unknown, or dt is not in (0, ``engine.max_dt(scenario)``];
+            ``field`` names which.
+        """
+        installed_engines([self.variant])
+        modes = self.engine.capabilities.friction_modes
+        if self.friction not in modes:
+            raise InputError(
+                f"friction must be one of {list(modes)} for {self.variant}, got {self.friction!r}",
+                field="friction",
+            )
+        if self.profile not in PROFILES:
+            raise InputError(
+                f"profile must be one of {list(PROFILES)}, got {self.profile!r}", field="profile"
+            )
+        dt_max = self.engine.max_dt(scenario)
+        if not (math.isfinite(self.dt) and 0 < self.dt <= dt_max):
+            raise InputError(
+                f"dt must be in (0, {dt_max:.3g}] s for {self.variant}, got {self.dt!r}",
+                field="dt",
+            )
+
+    def simulate(
+        self,
+        scenario: Scenario,
+        *,
+        t_end: float,
+        x0: float | None = None,
+        v0: float | None = None,
+    ) -> Trajectory:
+        """Run the engine on ``scenario`` from t = 0 to ``t_end`` (`engines.Engine.simulate`)."""
+        return self.engine.simulate(
+            scenario,
+            t_end=t_end,
+            dt=self.dt,
+            x0=x0,
+            v0=v0,
+            friction=self.friction,
+            profile=self.profile,
+        )
+
+
+def installed_engines(names: Sequence[str] | None = None) -> tuple[str, ...]:
+    """The engine variants ``names``, checked and without repeats; by default every
+    installed one, in registry order.
+
+    Raises
+    ------
+    InputError
+        (``field = "engines"``) for a name that is not registered (the message lists the
+        valid ones) or an engine that is not installed (it names the package to install).
+    """
+    if names is None:
+        return tuple(n for n, e in REGISTRY.items() if e.available())
+    for name in names:
+        try:
+            engine = get(name)
+        except ValueError as exc:
+            raise InputError(str(exc), field="engines") from None
+        if not engine.available():
+            raise InputError(
+                f"engine {name!r} is not installed (pip install {engine.distribution})",
+                field="engines",
+            )
+    return tuple(dict.fromkeys(names))
+
+
+def expand(
+    variants: Sequence[str],
+    *,
+    frictions: Sequence[str] | Literal["all", "default"] = "all",
+    profiles: Sequence[str] = PROFILES,
+    dts: Sequence[float],
+) -> tuple[list[EngineRun], list[tuple[str, str]]]:
+    """Every run of ``variants`` x friction modes x ``profiles`` x ``dts``.
+
+    Parameters
+    ----------
+    variants : sequence of str
+        Registered engine variants (see `installed_engines`).
+    frictions : sequence of str, "all" or "default"
+        The friction modes to run where a variant has them; ``"all"``: every mode of each
+        variant; ``"default"``: each variant's `Engine.default_friction` (native, else the
+        emulated switch).
+    profiles : sequence of str
+        Profiles, run in the order of `engines.PROFILES`.
+    dts : sequence of float
+        Steps [s], in the order given.
+
+    Returns
+    -------
+    runs : list of EngineRun
+        In the order variant, friction (the variant's own order of modes), profile, dt.
+    skipped : list of (variant, friction)
+        Requested modes a variant does not have.
+
+    Raises
+    ------
+    InputError
+        For a profile or friction mode that no engine has (``field`` ``"profile"`` or
+        ``"friction"``).
+    """
+    _known(profiles, PROFILES, "profile")
+    if not isinstance(frictions, str):
+        _known(frictions, FRICTION_MODES, "friction")
+    runs: list[EngineRun] = []
+    skipped: list[tuple[str, str]] = []
+    for variant in variants:
+        engine = REGISTRY[variant]
+        modes = engine.capabilities.friction_modes
+        if frictions == "all":
+            wanted: Sequence[str] = modes
+        elif frictions == "default":
+            wanted = [engine.default_friction]
+        else:
+            wanted = frictions
+            skipped += [(variant, f) for f in frictions if f not in modes]
+        for friction in (m for m in modes if m in wanted):
+            for profile in (p for p in PROFILES if p in profiles):
+                runs.extend(EngineRun(variant, friction, profile, dt) for dt in dts)
+    return runs, skipped
+
+
+def _known(names: Sequence[str], valid: Sequence[str], field: str) -> None:
+    unknown = [n for n in names if n not in valid]
+    if unknown:
+        raise InputError(f"{field} must be one of {list(valid)}, got {unknown[0]!r}", field=field)

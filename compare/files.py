@@ -1,0 +1,91 @@
+"""Files and input errors at the edges: TOML inputs read with clear errors, output
+directories checked before work starts, outputs written atomically.
+
+Every error a user can cause is an `InputError` (or its `OutputError`), with a one-line
+message; ``field`` names the argument it is about in the library's words (``"eta"``,
+``"dt"``, ``"out"``), so that the command line can name its own flag instead.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import tomllib
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+__all__ = ["InputError", "OutputError", "atomic_write", "prepare_outputs", "read_toml"]
+
+
+class InputError(ValueError):
+    """A request that cannot be carried out as given (one line, naming what is wrong).
+
+    Parameters
+    ----------
+    message : str
+        The whole message, e.g. ``"eta must be in [0, 1], got 2.0"``.
+    field : str, optional
+        The argument it is about, as the library names it (``"eta"``, ``"engines"``).
+    """
+
+    def __init__(self, message: str, *, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+class OutputError(InputError):
+    """An output directory that cannot be written, or outputs that already exist there."""
+
+    def __init__(self, message: str, *, field: str = "out") -> None:
+        super().__init__(message, field=field)
+
+
+def read_toml(path: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
+    """Parse the TOML file ``path``; an unreadable or malformed file raises ``error`` with a
+    one-line message naming the file and ``what`` it was meant to be."""
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
+
+
+def prepare_outputs(directory: Path, paths: Iterable[Path]) -> None:
+    """Create ``directory`` and make sure it is writable and that no path of ``paths`` exists.
+
+    Raises
+    ------
+    OutputError
+        When the directory cannot be created or written, or an output file exists
+        (nothing is ever overwritten).
+    """
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise OutputError(f"output directory {directory} is not writable ({reason})") from None
+    for path in paths:
+        if path.exists():
+            raise OutputError(
+                f"{path} already exists; remove it or choose another output directory"
+            )
+
+
+def atomic_write(path: Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``.
+
+    The rename is atomic, so ``path`` always holds either the previous complete version
+    or the new one, even when the process is interrupted mid-write.
+    """
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
