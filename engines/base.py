@@ -89,15 +89,22 @@ class RunSpec:
 class PaperLawSwitch:
     """The paper's friction law (eqs. 1, 15) as a switch of an engine's one coefficient.
 
-    Before each step the adapter predicts, from what its engine will do in the step, two
-    friction forces: ``need``, the one that keeps the block on the plate through this
-    step (the engine's solver sticks iff |need| <= mu N), and ``hold``, the one needed to
-    hold a stick that begins at the end of this step (eq. 15's m x_b'' + k x).
+    Two forces of a step decide it: ``need``, the friction that keeps the block on the
+    plate through the step (the engine's solver sticks iff |need| <= mu N), and ``hold``,
+    the friction needed to hold a stick that begins at the end of the step (eq. 15's
+    m x_b'' + k x). The two decisions of the law:
 
-    - Stuck (mu_s): |need| > F_s starts a slip in this step, with mu_k at once.
-    - Sliding (mu_k): |need| <= F_k means the engine ends this step at relative rest; the
-      stick is granted (mu_s from the next step) only if |hold| <= F_k, else the block
-      slides on reversed (a reversal) and mu_k stays.
+    - `slips` -- stuck (bound mu_s N): |need| > F_s starts a slip in this step, with mu_k
+      at once.
+    - `sticks` -- sliding (bound mu_k N): |need| <= F_k means the engine ends this step at
+      relative rest; the stick is granted (mu_s from the next step) only if |hold| <= F_k,
+      else the block slides on reversed (a reversal) and mu_k stays.
+
+    An adapter that predicts both forces before each step calls `coefficient`, which keeps
+    the state (`stuck`) and applies both decisions. One that observes the step instead
+    (MuJoCo's redo: take the step, read the friction the solver applied, undo it on a
+    slip) calls `slips` and `sticks` itself with what it saw. Either way the law lives
+    here only.
 
     From relative rest at t = 0 the static bound applies from the first instant.
     """
@@ -107,15 +114,40 @@ class PaperLawSwitch:
     def __init__(self, spec: RunSpec) -> None:
         sc = spec.scenario
         self.mu_s, self.mu_k, self.F_s, self.F_k = sc.mu_s, sc.mu_k, sc.F_s, sc.F_k
+        #: True while the block is stuck (bound mu_s N), False while it slides (mu_k N).
         self.stuck = spec.v0 == float(sc.plate_velocity(0.0))
 
+    def slips(self, need: float, normal: float | None = None) -> bool:
+        """Does a stuck block slip in this step, given the force ``need`` [N] it needs?
+
+        True when |need| exceeds the static bound mu_s N (``normal`` N: the engine's own
+        normal force, by default the scenario's, i.e. F_s). A need that is not a number
+        cannot be held: it slips.
+        """
+        bound = self.F_s if normal is None else self.mu_s * normal
+        return not abs(need) <= bound
+
+    def sticks(self, need: float, hold: float, normal: float | None = None) -> bool:
+        """Is a stick granted to a sliding block at the end of this step (eq. 15)?
+
+        True when the engine stops the block in this step (|need| within the kinetic bound
+        mu_k N) and holding it from there needs no more (|hold| within mu_k N); a stop
+        whose hold exceeds it is a reversal. ``normal`` as in `slips`.
+        """
+        bound = self.F_k if normal is None else self.mu_k * normal
+        return abs(need) <= bound and abs(hold) <= bound
+
     def coefficient(self, need: float, hold: float) -> float:
-        """The coefficient for the coming step, given its ``need`` and ``hold`` forces [N]."""
+        """The coefficient for the coming step, given its ``need`` and ``hold`` forces [N].
+
+        Updates `stuck`: a slip begins in this step (mu_k at once), or a stick begins at
+        its end (mu_s from the next step).
+        """
         if self.stuck:
-            if abs(need) <= self.F_s:
+            if not self.slips(need):
                 return self.mu_s
             self.stuck = False  # slip begins in this step
-        elif abs(need) <= self.F_k and abs(hold) <= self.F_k:
+        elif self.sticks(need, hold):
             self.stuck = True  # the engine stops the block in this step; hold it from the next
         return self.mu_k
 

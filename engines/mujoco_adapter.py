@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
 
 __all__ = ["SLIP_CHECKS", "MujocoContact", "MujocoJoint"]
 
@@ -188,18 +188,19 @@ class _MujocoEngine(Engine):
         warm: FloatArray,
         control: FloatArray,
     ) -> tuple[FloatArray, FloatArray, dict[str, int]]:
-        """Step with mu_s while stuck and mu_k while sliding (paper, eqs. 1 and 15).
+        """Step with mu_s while stuck and mu_k while sliding: `PaperLawSwitch`'s decisions.
 
-        - Stuck (bound F_s): with ``slip_check="redo"`` a step whose friction saturates at
-          F_s is the step in which the slide begins; it is undone and taken again with
-          mu_k. With ``"predict"`` the friction needed to stick at the end of the step,
-          m x_b'' + k x (eq. 6), is checked against F_s before it, and the step is taken
-          with mu_k when it exceeds it.
-        - Sliding (bound F_k): MuJoCo holds the block once the friction it needs is within
-          F_k, so it sticks only where eq. (15) allows; when the engine holds it (friction
-          off the bound) and the friction needed to stick there, m x_b'' + k x, is within
-          F_k the stick is granted and the bound raised to F_s. A zero of the relative
-          velocity that needs more than F_k is a reversal: the bound stays F_k.
+        - Stuck (bound mu_s N): with ``slip_check="redo"`` the step is taken and what it
+          shows decides (`_need_seen`): a friction saturated at mu_s N means the need
+          exceeded it, so the law's `~PaperLawSwitch.slips` holds and the slide begins
+          in this step: the step is undone and taken again with mu_k. With ``"predict"``
+          the need is predicted before the step -- the friction needed to stick at its
+          end, m x_b'' + k x (eq. 6) -- and the step is taken with mu_k when it slips.
+        - Sliding (bound mu_k N): MuJoCo holds the block once the friction it needs is
+          within mu_k N, so the step shows that need (friction off the bound); with the
+          friction needed to hold the stick from there, m x_b'' + k x, the law's
+          `~PaperLawSwitch.sticks` grants the stick (bound raised to mu_s N) or calls the
+          stop a reversal (the bound stays mu_k N).
 
         The static bound applies from the first instant of a run from relative rest.
         """
@@ -221,7 +222,9 @@ class _MujocoEngine(Engine):
         redo = self.slip_check == "redo"
         saved = np.empty(nstate)
         saved_warm = np.empty(model.nv)
-        stuck = spec.v0 == float(s.plate_velocity(0.0))
+        law = PaperLawSwitch(spec)
+        slips_, sticks_ = law.slips, law.sticks
+        stuck = law.stuck
         self.set_mu(model, s, mu_s if stuck else mu_k)
         slips = sticks = redone = 0
         ctrl, step, get, set_ = data.ctrl, mujoco.mj_step, mujoco.mj_getState, mujoco.mj_setState
@@ -233,12 +236,12 @@ class _MujocoEngine(Engine):
             elif stuck:
                 t1 = (i + 1) * dt
                 x1 = self._block_x(data) + amp * (math.sin(wb * t1) - math.sin(wb * i * dt))
-                if abs(-m * w2 * amp * math.sin(wb * t1) + k * x1) > mu_s * self._normal(s, data):
+                if slips_(-m * w2 * amp * math.sin(wb * t1) + k * x1, self._normal(s, data)):
                     self.set_mu(model, s, mu_k)
                     stuck, slips = False, slips + 1
             step(model, data)
             friction, normal = self._friction_normal(s, data)
-            if stuck and abs(friction) >= mu_s * normal * (1 - SATURATION_TOL):
+            if stuck and slips_(_need_seen(friction, mu_s * normal), normal):
                 stuck, slips = False, slips + 1
                 self.set_mu(model, s, mu_k)
                 if redo:
@@ -246,12 +249,14 @@ class _MujocoEngine(Engine):
                     data.qacc_warmstart[:] = saved_warm
                     step(model, data)
                     redone += 1
-            elif not stuck and abs(friction) < mu_k * normal * (1 - SATURATION_TOL):
-                t1 = (i + 1) * dt
-                needed = -m * w2 * amp * math.sin(wb * t1) + k * self._block_x(data)
-                if abs(needed) <= mu_k * normal:
-                    stuck, sticks = True, sticks + 1
-                    self.set_mu(model, s, mu_s)
+            elif not stuck:
+                need = _need_seen(friction, mu_k * normal)
+                if math.isfinite(need):  # the engine stopped the block: is the stick granted?
+                    t1 = (i + 1) * dt
+                    hold = -m * w2 * amp * math.sin(wb * t1) + k * self._block_x(data)
+                    if sticks_(need, hold, normal):
+                        stuck, sticks = True, sticks + 1
+                        self.set_mu(model, s, mu_s)
             get(model, data, states[i], spec_phys)
             sensors[i] = data.sensordata
         return (
@@ -306,6 +311,19 @@ def _layout(model: Any) -> _Layout:
     qpos = size(model, mujoco.mjtState.mjSTATE_TIME)
     qvel = qpos + size(model, mujoco.mjtState.mjSTATE_QPOS)
     return _Layout(qpos, qvel, size(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+
+
+def _need_seen(friction: float, bound: float) -> float:
+    """The friction a step needed [N], as MuJoCo's step shows it against its ``bound``.
+
+    Off the bound (below it by more than `SATURATION_TOL`) the solver held the block, and
+    its friction is exactly what holding it needed. At the bound the friction saturated:
+    the need exceeded the bound by an amount the step does not show, returned as an
+    infinite force of the friction's sign.
+    """
+    if abs(friction) < bound * (1 - SATURATION_TOL):
+        return friction
+    return math.copysign(math.inf, friction)
 
 
 def _plate_xml(scenario: Scenario, dt: float) -> tuple[str, str]:
