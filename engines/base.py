@@ -1,8 +1,11 @@
-"""The one interface every engine adapter implements.
+"""The one interface every engine adapter implements, and the law the switch emulates.
 
-The base class does the bookkeeping once (argument checks, the initial state, timing,
-turning a crash or a NaN into a failed `Trajectory`); an adapter only builds its model and
-steps it in `_run`.
+`Engine`'s docstring is the contract an adapter fulfils (what it sets, what `_run` does
+and may assume, the friction modes and profiles, the optional hooks). The base class does
+the bookkeeping once (argument checks in `Engine.run_spec`, the initial state, timing, the
+provenance, turning a crash or a NaN into a failed `Trajectory`); an adapter only builds
+its model and steps it in `_run`. `PaperLawSwitch` is the paper's friction law, the one
+place the ``"switch"`` mode's decisions are made.
 """
 
 from __future__ import annotations
@@ -11,6 +14,8 @@ import importlib.metadata
 import importlib.util
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
@@ -153,10 +158,125 @@ class PaperLawSwitch:
 
 
 class Engine(ABC):
-    """Base class of the engine adapters.
+    """Base class of the engine adapters: the contract a new adapter fulfils.
 
-    Subclasses set `name`, `package` (import name of the engine), `distribution` (its
-    PyPI name, for the version) and `capabilities`, and implement `_run`.
+    The base does the bookkeeping once -- argument checks (`run_spec`), timing, the
+    provenance, turning a crash or a NaN into a failed `Trajectory` (`simulate`), timing a
+    bare loop (`bare_steps_per_second`) -- and an adapter only builds its engine's model
+    and steps it. The system is the paper's: a block of mass m on a spring of stiffness k
+    to a fixed point (force -k x on the block's absolute position x, rest at x = 0),
+    pressed by N = m g + P onto a plate that moves as x_b = A sin(omega_b t), with
+    static and kinetic Coulomb friction F_s = mu_s N, F_k = mu_k N between them (all from
+    the `Scenario`, SI units).
+
+    **What a subclass sets** (class attributes):
+
+    1. ``name`` -- the variant's registry name (e.g. ``"mujoco-joint"``); one engine may
+       have several variants (several subclasses).
+    2. ``package`` -- the import name of the engine (``"pydrake"``); `available` looks it
+       up without importing it, so the module must import its engine lazily (rule 14).
+    3. ``distribution`` -- its PyPI distribution name (``"drake"``), for `version`.
+    4. ``capabilities`` -- a `Capabilities`: the friction modes `simulate` accepts (a
+       subset of `FRICTION_MODES`; ``native_static_kinetic`` is True exactly when
+       ``"native"`` is one of them), whether the trajectory carries ``normal`` and
+       ``stuck`` (``normal_force``, ``stick_flag``: the trajectory has the array exactly
+       when the flag is set), and in ``notes`` what the engine cannot model faithfully.
+       The registry tests check every declaration against a run.
+
+    **What `_run(spec, meta)` does and may assume**:
+
+    5. It may assume ``spec`` is valid (`run_spec` made it): 0 < dt <= `max_dt`, t_end
+       finite and > 0, ``spec.friction`` one of the declared modes, ``spec.profile`` one
+       of `PROFILES`, ``spec.record_every`` an int >= 1, ``spec.x0`` and ``spec.v0``
+       finite floats (relative rest on the plate, x_b(0) and x_b'(0), unless the caller
+       gave them). It must not validate again.
+    6. The run starts at t = 0 from x = spec.x0, v = spec.v0 and takes ``spec.steps``
+       steps of dt (the last may end past t_end), or enough more to finish the last
+       recorded interval. Samples are kept every ``record_every`` steps: t = 0,
+       r dt, 2 r dt, ... (r = record_every; an index times dt, or the engine's own clock
+       to rounding), the first sample is the start state itself (x[0] = x0, v[0] = v0 to
+       rounding) and the last lies within r dt of t_end, either side. Thinning is not
+       physics: a run with r > 1 gives the samples of the r = 1 run.
+    7. It returns a `Trajectory` of ``spec.scenario`` with, per sample: ``t`` [s]; the
+       block's absolute ``x`` [m] and ``v`` [m/s]; the plate's ``x_b``, ``v_b`` as the
+       engine moved it (its plate body's state, so a tracking error shows; a kinematic
+       plate that lands on x_b exactly may report x_b itself); ``friction`` [N],
+       the friction force on the block along x as the engine reports it (its constraint
+       or contact force; the first sample may repeat the first step's); ``normal`` [N],
+       the normal force, where ``capabilities.normal_force``; ``stuck`` (bool), the
+       engine's own stick flag, where ``capabilities.stick_flag``; ``phase`` None (an
+       engine does not know its phases exactly; the harness segments the samples).
+    8. The plate is prescribed: x_b(t) = A sin(omega_b t), x_b'(t) from
+       ``scenario.plate_position`` / ``plate_velocity``. However the engine drives it
+       (kinematic body, velocity motor, servo with feedforward), it follows that motion;
+       where the plate can deviate the adapter reports max |x_plate - x_b| / x_s as
+       ``meta["plate_tracking_error_xs"]``.
+    9. ``meta`` is a fresh dict the base hands in; the adapter writes what it measured
+       that no other engine has (plate tracking error, settings in force, switch counts,
+       integrator steps) and passes it on as ``Trajectory(..., meta=meta)``. The
+       provenance is not the adapter's: the base sets ``Trajectory.run`` (a
+       `reference.RunInfo`: variant, engine, version, friction, profile, dt, the steps
+       the samples span, record_every, wall time) over whatever the adapter returned.
+    10. On failure it raises (any `Exception`) or returns
+        ``Trajectory.failed(spec.scenario, message, meta=meta)`` for a failure it detects
+        itself (e.g. a contact lost). The base turns an exception into a failed
+        trajectory with ``"ExcType: message"``, and a non-finite x, v or friction into
+        one with ``"non-finite state (diverged)"``; `simulate` never raises for what the
+        engine does, only for bad arguments.
+    11. Deterministic: the same spec gives the same arrays, bit for bit, in any order of
+        runs and in a fresh process.
+    12. No state left behind: a run builds its own model (world, client, space) and
+        releases it (e.g. disconnects a physics client in a ``finally``); nothing
+        module-level or engine-global is changed, so runs are independent.
+    13. Units are SI throughout, the scenario's; any engine-internal scaling is undone
+        before the arrays are returned.
+    14. An engine module imports only `reference`, its engine and `engines.base` (besides
+        numpy and the standard library), and its engine only inside the functions that
+        need it (``import engines`` works with no engine installed).
+
+    **Friction modes** (``spec.friction``; ``spec.mu_start`` is the coefficient a
+    constant mode uses and the one a switch starts with):
+
+    15. ``"kinetic"`` -- the engine's one coefficient is mu_k throughout (the paper's
+        system with mu_s = mu_k); ``"static"`` -- mu_s throughout (mu_k = mu_s). The
+        engine's friction as it is, no emulation.
+    16. ``"switch"`` -- the paper's law emulated around an engine with one coefficient:
+        mu_s while stuck, mu_k while sliding, a stick granted only where the force needed
+        to hold it is within F_k (eq. 15), decided by a `PaperLawSwitch` made from the
+        spec -- its `~PaperLawSwitch.coefficient` before each step from predicted
+        ``need``/``hold`` forces, or its `~PaperLawSwitch.slips` and
+        `~PaperLawSwitch.sticks` on what a step showed. No adapter writes the law itself.
+        From relative rest the block starts stuck (mu_s). The adapter may record its
+        switch counts in ``meta``.
+    17. ``"native"`` -- the engine's own static/kinetic model, given mu_s and mu_k as they
+        are; only where the engine has one (``native_static_kinetic``). `default_friction`
+        is ``"native"`` where declared, else ``"switch"``, else the first mode.
+
+    **Profiles** (``spec.profile``, one of `PROFILES`); the model (bodies, joints, plate
+    drive, spring, how forces are read) is the same in both:
+
+    18. ``"default"`` -- what a new user of the engine gets: the engine's defaults for
+        every setting the model does not dictate (integrator, solver, tolerances,
+        damping, contact softness).
+    19. ``"tuned"`` -- the best settings found. Each one it changes is justified in the
+        adapter's source by a measurement (a comment or a settings constant saying what
+        was tried and what it gave, e.g. "1.3e-3 against 2.4e-2 x_s at dt = 1e-5"); a
+        setting measured to make no difference stays at its default, and that is said
+        too.
+
+    **Optional hooks**:
+
+    20. `max_dt` -- the coarsest step the engine accepts for a scenario; by default the
+        natural period over `MIN_STEPS_PER_NATURAL_PERIOD`. Override it only with a
+        measured reason; `run_spec` validates dt against it.
+    21. The bare benchmark -- override `_bare_loop` to give `bare_steps_per_second` the
+        same model, start and plate drive as `_run`, stepped ``spec.steps`` times by the
+        leanest loop a user of the engine would write: nothing recorded, no coefficient
+        switched (a ``"switch"`` run is timed as the plain Python stepping loop it needs,
+        where the constant modes may use a faster batch call). It is a context manager:
+        it builds the model (not timed), yields a no-argument callable that runs the
+        loop (timed), and releases the model on exit. `has_bare_benchmark` says whether
+        an adapter has one.
     """
 
     name: ClassVar[str]
@@ -183,6 +303,63 @@ class Engine(ABC):
         modes = self.capabilities.friction_modes
         return next((m for m in ("native", "switch") if m in modes), modes[0])
 
+    def max_dt(self, scenario: Scenario) -> float:
+        """The coarsest step [s] this engine accepts for ``scenario``.
+
+        By default the natural period 2 pi / omega_n over `MIN_STEPS_PER_NATURAL_PERIOD`
+        (20): a coarser step does not resolve the spring's oscillation.
+        """
+        return scenario.period_n / MIN_STEPS_PER_NATURAL_PERIOD
+
+    def run_spec(
+        self,
+        scenario: Scenario,
+        *,
+        t_end: float,
+        dt: float,
+        x0: float | None = None,
+        v0: float | None = None,
+        friction: str | None = None,
+        profile: str = "tuned",
+        record_every: int = 1,
+    ) -> RunSpec:
+        """The validated arguments of one run: what `simulate` hands to `_run`.
+
+        Parameters are those of `simulate`; ``friction=None`` is `default_friction`, and
+        x0, v0 left out are relative rest on the plate at t = 0.
+
+        Raises
+        ------
+        ValueError
+            For arguments out of range (named, with the expected and actual value): a
+            scenario that is not a `Scenario`, t_end not a finite time > 0, dt outside
+            (0, `max_dt`], a friction mode the engine does not have, an unknown profile,
+            record_every not an integer >= 1, a non-finite x0 or v0.
+        """
+        if friction is None:
+            friction = self.default_friction
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        if not (np.isfinite(t_end) and t_end > 0):
+            raise ValueError(f"t_end must be a finite time > 0 s, got {t_end!r}")
+        dt_max = self.max_dt(scenario)
+        if not (np.isfinite(dt) and 0 < dt <= dt_max):
+            raise ValueError(
+                f"dt must be in (0, {dt_max:.3g}] s (natural period / "
+                f"{MIN_STEPS_PER_NATURAL_PERIOD}), got {dt!r}"
+            )
+        if friction not in self.capabilities.friction_modes:
+            raise ValueError(
+                f"friction must be one of {list(self.capabilities.friction_modes)} for "
+                f"{self.name}, got {friction!r}"
+            )
+        if profile not in PROFILES:
+            raise ValueError(f"profile must be one of {list(PROFILES)}, got {profile!r}")
+        if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+        x, v = scenario.initial_state(x0, v0)
+        return RunSpec(scenario, float(t_end), float(dt), x, v, friction, profile, record_every)
+
     def simulate(
         self,
         scenario: Scenario,
@@ -202,8 +379,8 @@ class Engine(ABC):
         scenario : Scenario
             The system.
         t_end, dt : float
-            End time and step [s]; dt must resolve the natural period (at least
-            20 steps per period).
+            End time and step [s]; dt at most `max_dt` (by default 20 steps per natural
+            period).
         x0, v0 : float, optional
             Initial block position and velocity; by default relative rest at x_b(0).
         friction : str, optional
@@ -216,25 +393,34 @@ class Engine(ABC):
         Returns
         -------
         Trajectory
-            ``status == "failed"`` with a message when the engine diverged or crashed.
+            ``status == "failed"`` with a message when the engine diverged or crashed;
+            ``run`` says what ran (variant, engine, version, mode, profile, dt, steps,
+            wall time).
 
         Raises
         ------
         ValueError
-            For arguments out of range (named, with the expected and actual value).
+            For arguments out of range, as `run_spec`.
         """
-        if friction is None:
-            friction = self.default_friction
-        spec = self._validate(scenario, t_end, dt, x0, v0, friction, profile, record_every)
+        spec = self.run_spec(
+            scenario,
+            t_end=t_end,
+            dt=dt,
+            x0=x0,
+            v0=v0,
+            friction=friction,
+            profile=profile,
+            record_every=record_every,
+        )
         info = RunInfo(
             variant=self.name,
             engine=self.package,
             version=self.version,
-            friction=friction,
-            profile=profile,
+            friction=spec.friction,
+            profile=spec.profile,
             dt=spec.dt,
             steps=spec.steps,
-            record_every=record_every,
+            record_every=spec.record_every,
         )
         meta: dict[str, Any] = {}
         start = time.perf_counter()
@@ -250,42 +436,53 @@ class Engine(ABC):
             )
         return replace(traj, run=info)
 
-    def _validate(
+    @property
+    def has_bare_benchmark(self) -> bool:
+        """True when the adapter can time its bare engine (it provides `_bare_loop`)."""
+        return type(self)._bare_loop is not Engine._bare_loop
+
+    def bare_steps_per_second(
         self,
         scenario: Scenario,
+        *,
         t_end: float,
         dt: float,
-        x0: float | None,
-        v0: float | None,
-        friction: str,
-        profile: str,
-        record_every: int,
-    ) -> RunSpec:
-        if not isinstance(scenario, Scenario):
-            raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-        if not (np.isfinite(t_end) and t_end > 0):
-            raise ValueError(f"t_end must be a finite time > 0 s, got {t_end!r}")
-        dt_max = scenario.period_n / MIN_STEPS_PER_NATURAL_PERIOD
-        if not (np.isfinite(dt) and 0 < dt <= dt_max):
-            raise ValueError(
-                f"dt must be in (0, {dt_max:.3g}] s (natural period / "
-                f"{MIN_STEPS_PER_NATURAL_PERIOD}), got {dt!r}"
-            )
-        if friction not in self.capabilities.friction_modes:
-            raise ValueError(
-                f"friction must be one of {list(self.capabilities.friction_modes)} for "
-                f"{self.name}, got {friction!r}"
-            )
-        if profile not in PROFILES:
-            raise ValueError(f"profile must be one of {list(PROFILES)}, got {profile!r}")
-        if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
-            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
-        x, v = scenario.initial_state(x0, v0)
-        return RunSpec(scenario, float(t_end), float(dt), x, v, friction, profile, record_every)
+        friction: str | None = None,
+        profile: str = "tuned",
+    ) -> float:
+        """Steps per second of the bare engine on this adapter's model, for the benchmark.
+
+        The run of `simulate` with the same arguments (from relative rest), but stepped by
+        the adapter's `_bare_loop`: only the stepping loop is timed, not the model's build.
+
+        Raises
+        ------
+        NotImplementedError
+            When the adapter has no bare loop (`has_bare_benchmark` is False).
+        ValueError
+            For arguments out of range, as `run_spec`.
+        """
+        if not self.has_bare_benchmark:
+            raise NotImplementedError(f"{self.name} has no bare benchmark")
+        spec = self.run_spec(scenario, t_end=t_end, dt=dt, friction=friction, profile=profile)
+        with self._bare_loop(spec) as loop:
+            start = time.perf_counter()
+            loop()
+            elapsed = time.perf_counter() - start
+        return spec.steps / elapsed
+
+    def _bare_loop(self, spec: RunSpec) -> AbstractContextManager[Callable[[], None]]:
+        """The bare stepping loop of `bare_steps_per_second` (rule 21 of the contract).
+
+        A context manager: entering builds the model of ``spec`` and yields a callable
+        that steps it ``spec.steps`` times; leaving releases the model.
+        """
+        raise NotImplementedError(f"{self.name} has no bare benchmark")
 
     @abstractmethod
     def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
-        """Build the model, step it, and return the recorded trajectory with ``meta``."""
+        """Build the model, step it, and return the recorded trajectory with ``meta``
+        (rules 5-17 of the contract)."""
 
 
 def _steps_taken(traj: Trajectory, spec: RunSpec) -> int:

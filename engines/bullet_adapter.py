@@ -54,8 +54,8 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -294,46 +294,45 @@ class BulletEngine(Engine):
         ),
     )
 
-    def bare_steps_per_second(
-        self, scenario: Scenario, *, t_end: float, dt: float, friction: str, profile: str
-    ) -> float:
-        """Steps per second of bare PyBullet on this adapter's model, for the benchmark.
-
-        The same model, start and plate drive as `simulate`, stepped by the loop a PyBullet
-        user writes (plate motor target, spring and load force from the block's joint
-        state, ``stepSimulation``); nothing is recorded, no coefficient is switched.
-        """
+    @contextmanager
+    def _bare_loop(self, spec: RunSpec) -> Iterator[Callable[[], None]]:
+        """Bare PyBullet on this adapter's model: the same model, start and plate drive as
+        `simulate`, stepped by the loop a PyBullet user writes (plate motor target, spring
+        and load force from the block's joint state, ``stepSimulation``); nothing is
+        recorded, no coefficient is switched. The client is disconnected on exit."""
         p = _pybullet()
 
-        spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
+        s, dt = spec.scenario, spec.dt
         model = build_model(spec)
         try:
             t = np.arange(spec.steps + 1, dtype=np.float64) * dt
-            plate_v = (np.diff(scenario.plate_position(t)) / dt).tolist()
-            cid, plate, block = model.client, model.plate, model.block
-            k, load, fmax = scenario.stiffness, scenario.load, model.plate_max_force
-            x = spec.x0
-            start = time.perf_counter()
-            for v_plate in plate_v:
-                p.setJointMotorControl2(
-                    plate,
-                    0,
-                    p.VELOCITY_CONTROL,
-                    targetVelocity=v_plate,
-                    force=fmax,
-                    physicsClientId=cid,
-                )
-                p.applyExternalForce(
-                    block,
-                    1,
-                    [-k * x, 0.0, -load],
-                    [0.0, 0.0, 0.0],
-                    p.LINK_FRAME,
-                    physicsClientId=cid,
-                )
-                p.stepSimulation(physicsClientId=cid)
-                x = p.getJointState(block, 1, physicsClientId=cid)[0]
-            return spec.steps / (time.perf_counter() - start)
+            plate_v = (np.diff(s.plate_position(t)) / dt).tolist()
+
+            def loop() -> None:
+                cid, plate, block = model.client, model.plate, model.block
+                k, load, fmax = s.stiffness, s.load, model.plate_max_force
+                x = spec.x0
+                for v_plate in plate_v:
+                    p.setJointMotorControl2(
+                        plate,
+                        0,
+                        p.VELOCITY_CONTROL,
+                        targetVelocity=v_plate,
+                        force=fmax,
+                        physicsClientId=cid,
+                    )
+                    p.applyExternalForce(
+                        block,
+                        1,
+                        [-k * x, 0.0, -load],
+                        [0.0, 0.0, 0.0],
+                        p.LINK_FRAME,
+                        physicsClientId=cid,
+                    )
+                    p.stepSimulation(physicsClientId=cid)
+                    x = p.getJointState(block, 1, physicsClientId=cid)[0]
+
+            yield loop
         finally:
             p.disconnect(physicsClientId=model.client)
 

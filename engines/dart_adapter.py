@@ -67,8 +67,8 @@ Found in dartpy 6.20 and worked around (both are modelling findings):
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -261,28 +261,27 @@ class DartEngine(Engine):
         ),
     )
 
-    def bare_steps_per_second(
-        self, scenario: Scenario, *, t_end: float, dt: float, friction: str, profile: str
-    ) -> float:
-        """Steps per second of bare dartpy on this adapter's model, for the benchmark.
-
-        The same model, start and plate drive as `simulate`, stepped by the loop a dartpy
-        user writes on the DoF handles (plate command, load, spring force for the tuned
-        profile, `World.step`); nothing is read or recorded, no coefficient is switched.
-        """
-        spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
+    @contextmanager
+    def _bare_loop(self, spec: RunSpec) -> Iterator[Callable[[], None]]:
+        """Bare dartpy on this adapter's model: the same model, start and plate drive as
+        `simulate`, stepped by the loop a dartpy user writes on the DoF handles (plate
+        command, load, spring force for the tuned profile, `World.step`); nothing is read
+        or recorded, no coefficient is switched."""
+        s = spec.scenario
         model = build_model(spec)
-        commands = _plate_commands(scenario, dt, spec.steps)[: spec.steps]
-        (plate, block_x, block_y), step = model.dofs, model.world.step
-        load, k, applied = -scenario.load, scenario.stiffness, model.spring == "force"
-        start = time.perf_counter()
-        for command in commands:
-            plate.setCommand(command)
-            block_y.setForce(load)
-            if applied:
-                block_x.setForce(-k * block_x.getPosition())
-            step()
-        return spec.steps / (time.perf_counter() - start)
+        commands = _plate_commands(s, spec.dt, spec.steps)[: spec.steps]
+
+        def loop() -> None:
+            (plate, block_x, block_y), step = model.dofs, model.world.step
+            load, k, applied = -s.load, s.stiffness, model.spring == "force"
+            for command in commands:
+                plate.setCommand(command)
+                block_y.setForce(load)
+                if applied:
+                    block_x.setForce(-k * block_x.getPosition())
+                step()
+
+        yield loop
 
     def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
         s, dt = spec.scenario, spec.dt

@@ -39,7 +39,7 @@ sample; the sample at t = 0 reports the rest load and no friction).
 from __future__ import annotations
 
 from abc import abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -507,13 +507,11 @@ class DrakeDiscrete(_DrakeEngine):
         the solver, so the rest penetration is found by stepping, not probed."""
         from pydrake.systems.analysis import Simulator
 
-        s = spec.scenario
-        still = self._build(s.replace(amplitude=0.0), spec)
+        still_s = spec.scenario.replace(amplitude=0.0)
+        still = self._build(still_s, spec)
         simulator = Simulator(still.diagram)
         plant_context = still.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
-        rest = RunSpec(
-            s.replace(amplitude=0.0), spec.t_end, spec.dt, 0.0, 0.0, "kinetic", spec.profile, 1
-        )
+        rest = replace(spec, scenario=still_s, x0=0.0, v0=0.0, friction="kinetic", record_every=1)
         _set_state(still, plant_context, rest, 0.0)
         simulator.AdvanceTo(SETTLE_STEPS * spec.dt)
         return float(still.z_joint.get_translation(plant_context))

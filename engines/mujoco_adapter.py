@@ -21,8 +21,9 @@ friction needed to stick is within the kinetic bound.
 from __future__ import annotations
 
 import math
-import time
 from abc import abstractmethod
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -129,38 +130,40 @@ class _MujocoEngine(Engine):
         states = np.vstack([state0, states[:-1]])
         return self._trajectory(spec, meta, layout, states, sensors)
 
-    def bare_steps_per_second(
-        self, scenario: Scenario, *, t_end: float, dt: float, friction: str, profile: str
-    ) -> float:
-        """Steps per second of the bare engine on this adapter's model, for the benchmark.
-
-        The same model, initial state and controls as `simulate`, stepped the leanest way
-        the mode allows: one `mujoco.rollout` call for a constant friction, a Python loop
-        of ``ctrl`` writes and `mujoco.mj_step` calls for ``"switch"`` (which must step in
-        Python to change the friction between steps). Nothing is recorded.
-        """
+    @contextmanager
+    def _bare_loop(self, spec: RunSpec) -> Iterator[Callable[[], None]]:
+        """The bare engine on this adapter's model: the same model, initial state and
+        controls as `simulate`, stepped the leanest way the mode allows -- one
+        `mujoco.rollout` call for a constant friction, a Python loop of ``ctrl`` writes and
+        `mujoco.mj_step` calls for ``"switch"`` (which must step in Python to change the
+        friction between steps). Nothing is recorded."""
         import mujoco
         from mujoco import rollout
 
-        spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
-        model = mujoco.MjModel.from_xml_string(self.xml(scenario, dt, profile, spec.mu_start))
+        s, dt = spec.scenario, spec.dt
+        model = mujoco.MjModel.from_xml_string(self.xml(s, dt, spec.profile, spec.mu_start))
         data = mujoco.MjData(model)
         qpos, qvel, warm = self.initial_qpos_qvel(model, spec)
-        control = self.controls(scenario, dt, spec.steps)
-        start = time.perf_counter()
-        if friction == "switch":
+        control = self.controls(s, dt, spec.steps)
+        if spec.friction == "switch":
             data.qpos[:], data.qvel[:], data.qacc_warmstart[:] = qpos, qvel, warm
-            ctrl, step = data.ctrl, mujoco.mj_step
-            for row in control:
-                ctrl[:] = row
-                step(model, data)
+
+            def loop() -> None:
+                ctrl, step = data.ctrl, mujoco.mj_step
+                for row in control:
+                    ctrl[:] = row
+                    step(model, data)
+
         else:
             layout = _layout(model)
             state = np.zeros(layout.nstate)
             state[layout.qpos : layout.qpos + model.nq] = qpos
             state[layout.qvel : layout.qvel + model.nv] = qvel
-            rollout.rollout(model, data, state, control[None], initial_warmstart=warm[None])
-        return spec.steps / (time.perf_counter() - start)
+
+            def loop() -> None:
+                rollout.rollout(model, data, state, control[None], initial_warmstart=warm[None])
+
+        yield loop
 
     def controls(self, scenario: Scenario, dt: float, nstep: int) -> FloatArray:
         """Plate servo inputs (position, velocity setpoints, feedforward) for each step.

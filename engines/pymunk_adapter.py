@@ -33,14 +33,14 @@ step with a predictive check of the force needed to stick (see `_switch_rule`).
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from reference import Scenario, Trajectory
+from reference import Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
 
@@ -193,26 +193,25 @@ class PymunkEngine(Engine):
             )
         self.switch_check = switch_check
 
-    def bare_steps_per_second(
-        self, scenario: Scenario, *, t_end: float, dt: float, friction: str, profile: str
-    ) -> float:
-        """Steps per second of bare pymunk on this adapter's model, for the benchmark.
-
-        The same model, start and plate drive as `simulate`, stepped by the loop a pymunk
-        user writes with the public API (plate velocity, load, ``space.step``); nothing is
-        read or recorded, no coefficient is switched.
-        """
-        spec = self._validate(scenario, t_end, dt, None, None, friction, profile, 1)
+    @contextmanager
+    def _bare_loop(self, spec: RunSpec) -> Iterator[Callable[[], None]]:
+        """Bare pymunk on this adapter's model: the same model, start and plate drive as
+        `simulate`, stepped by the loop a pymunk user writes with the public API (plate
+        velocity, load, ``space.step``); nothing is read or recorded, no coefficient is
+        switched."""
+        s, dt = spec.scenario, spec.dt
         model = build_model(spec)
         t = np.arange(spec.steps + 1, dtype=np.float64) * dt
-        plate_v = (np.diff(scenario.plate_position(t)) / dt).tolist()
-        plate, block, step, load = model.plate, model.block, model.space.step, (0.0, -scenario.load)
-        start = time.perf_counter()
-        for v_plate in plate_v:
-            plate.velocity = (v_plate, 0.0)
-            block.force = load
-            step(dt)
-        return spec.steps / (time.perf_counter() - start)
+        plate_v = (np.diff(s.plate_position(t)) / dt).tolist()
+
+        def loop() -> None:
+            plate, block, step, load = model.plate, model.block, model.space.step, (0.0, -s.load)
+            for v_plate in plate_v:
+                plate.velocity = (v_plate, 0.0)
+                block.force = load
+                step(dt)
+
+        yield loop
 
     def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
         from pymunk import cp, ffi

@@ -157,7 +157,7 @@ def _public_loop(steps: int, plate_mu: float, block_mu: float) -> tuple[list[flo
     `build_model`'s model, with the given plate and block coefficients: block positions
     and friction on the block (from the contact points) after each step."""
     s = STICK_SLIP
-    spec = ENGINE._validate(s, steps * DT, DT, None, None, "kinetic", "tuned", 1)
+    spec = ENGINE.run_spec(s, t_end=steps * DT, dt=DT, friction="kinetic")
     model = build_model(spec)
     cid, plate, block = model.client, model.plate, model.block
     try:

@@ -159,7 +159,9 @@ def test_joint_spring_damps_a_free_oscillation() -> None:
     s = STICK_SLIP
     amplitudes = {}
     for profile in ("default", "tuned"):
-        spec = ENGINE._validate(s, 1.0, DT, s.x_s, 0.0, "kinetic", profile, 1)
+        spec = ENGINE.run_spec(
+            s, t_end=1.0, dt=DT, x0=s.x_s, v0=0.0, friction="kinetic", profile=profile
+        )
         model = build_model(spec)
         for aspect in model.aspects:
             aspect.setFrictionCoeff(0.0)
@@ -182,7 +184,7 @@ def test_contact_takes_the_smaller_coefficient() -> None:
     a block at rest on the moving plate slides with 0.4 N whichever shape has 0.4 (the
     other 0.5 or 2)."""
     s = STICK_SLIP
-    spec = ENGINE._validate(s, 1.0, DT, None, 0.0, "kinetic", "tuned", 1)
+    spec = ENGINE.run_spec(s, t_end=1.0, dt=DT, v0=0.0, friction="kinetic")
     for block_mu, plate_mu in ((0.4, 0.5), (0.5, 0.4), (0.4, 2.0)):
         model = build_model(spec)
         model.aspects[0].setFrictionCoeff(block_mu)
@@ -211,7 +213,7 @@ def test_finding_dantzig_fails_without_the_pgs_fallback() -> None:
     out-of-plane friction rows are empty); with the PGS fallback removed DART zeroes the
     impulses and the block falls through the plate. The adapter keeps the fallback."""
     s = STICK_SLIP
-    spec = ENGINE._validate(s, 1.0, DT, None, None, "kinetic", "default", 1)
+    spec = ENGINE.run_spec(s, t_end=1.0, dt=DT, friction="kinetic", profile="default")
     model = build_model(spec)
     model.world.getConstraintSolver().setSecondaryBoxedLcpSolver(None)
     for _ in range(20):

@@ -155,7 +155,7 @@ def test_record_every_keeps_every_nth_step(
 
 @pytest.mark.parametrize("name", list(REGISTRY))
 def test_bad_input_is_a_value_error(name: str) -> None:
-    """`Engine.simulate` checks its arguments once for every adapter (`Engine._validate`)."""
+    """`Engine.simulate` checks its arguments once for every adapter (`Engine.run_spec`)."""
     engine = _engine(name)
     too_coarse = SCENARIO.period_n / 10
     for kwargs, match in (
@@ -172,6 +172,53 @@ def test_bad_input_is_a_value_error(name: str) -> None:
         args: dict[str, object] = {"t_end": T_END, "dt": DT, **kwargs}
         with pytest.raises(ValueError, match=match):
             engine.simulate(SCENARIO, **args)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_run_spec_is_the_validated_run(name: str) -> None:
+    """`Engine.run_spec` is what `simulate` hands the adapter: defaults filled in (the
+    default friction, relative rest on the plate), dt checked against `Engine.max_dt`."""
+    engine = _engine(name)
+    spec = engine.run_spec(SCENARIO, t_end=T_END, dt=DT)
+    assert (spec.friction, spec.profile, spec.record_every) == (
+        engine.default_friction,
+        "tuned",
+        1,
+    )
+    assert (spec.x0, spec.v0) == SCENARIO.initial_state()
+    assert spec.steps == round(T_END / DT)
+    dt_max = engine.max_dt(SCENARIO)
+    assert dt_max == SCENARIO.period_n / engines.base.MIN_STEPS_PER_NATURAL_PERIOD
+    assert engine.run_spec(SCENARIO, t_end=T_END, dt=dt_max).dt == dt_max
+    with pytest.raises(ValueError, match=r"dt must be in \(0, "):
+        engine.run_spec(SCENARIO, t_end=T_END, dt=dt_max * (1 + 1e-12))
+    with pytest.raises(TypeError):
+        engine.run_spec(SCENARIO, T_END, DT)  # type: ignore[misc]  # keyword-only
+
+
+#: The variants that time their bare engine (`Engine.bare_steps_per_second`); Drake's
+#: cost is its integrator's, not the adapter's, so it has none.
+BARE_BENCHMARKS = {"mujoco-joint", "mujoco-contact", "pymunk", "pybullet", "dart"}
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_bare_benchmark_hook(name: str) -> None:
+    """The bench hook times the bare loop of the adapter's model (a short run: only that
+    it runs and gives a rate); an adapter without one says so and refuses."""
+    engine = _engine(name)
+    assert engine.has_bare_benchmark == (name in BARE_BENCHMARKS)
+    if not engine.has_bare_benchmark:
+        with pytest.raises(NotImplementedError, match="has no bare benchmark"):
+            engine.bare_steps_per_second(SCENARIO, t_end=20 * DT, dt=DT)
+        return
+    for mode in ("kinetic", "switch"):
+        for profile in PROFILES:
+            rate = engine.bare_steps_per_second(
+                SCENARIO, t_end=20 * DT, dt=DT, friction=mode, profile=profile
+            )
+            assert np.isfinite(rate) and rate > 0, (mode, profile)
+    with pytest.raises(ValueError, match="dt must be in"):
+        engine.bare_steps_per_second(SCENARIO, t_end=T_END, dt=SCENARIO.period_n)
 
 
 def test_registry_has_the_issue_variants() -> None:

@@ -152,7 +152,7 @@ def test_fast_path_equals_the_public_api() -> None:
     same model gives the same numbers bit for bit (nothing is hidden or changed)."""
     s = STICK_SLIP
     traj = ENGINE.simulate(s, t_end=500 * DT, dt=DT, friction="kinetic")
-    spec = ENGINE._validate(s, 500 * DT, DT, None, None, "kinetic", "tuned", 1)
+    spec = ENGINE.run_spec(s, t_end=500 * DT, dt=DT, friction="kinetic")
     model = build_model(spec)
     secant = np.diff(s.plate_position(traj.t)) / DT
     impulses: list[tuple[float, float]] = []
