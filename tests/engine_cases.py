@@ -5,10 +5,13 @@ Scenarios carry the wiper's block, spring, mu_s and load (section 5 of the paper
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
+from numpy.typing import NDArray
 
 from compare.events import extract_events
-from reference import Scenario, Trajectory, solve
+from reference import Scenario, Solution, Trajectory, solve
 
 #: The issue's stick-slip case.
 STICK_SLIP = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
@@ -16,19 +19,83 @@ STICK_SLIP = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
 CONTINUOUS_STICK = Scenario.from_dimensionless(alpha=1.2, Omega=0.8, eta=2 / 3)
 #: Two reversals where the force needed to stick is 0.74 and 0.70 F_s, between eta = 0.5
 #: and 1: the paper's law slides on (eq. 15); "mu_s at every stop" would stick there.
+#: `test_engine_registry.test_reversal_case_tells_the_laws_apart` checks that it does.
 REVERSAL = Scenario.from_dimensionless(alpha=2.0, Omega=0.5, eta=0.5)
+
+
+@functools.lru_cache(maxsize=64)
+def solution(scenario: Scenario, t_end: float) -> Solution:
+    """The exact solution of ``scenario`` from relative rest to ``t_end``, solved once per
+    test session (several tests compare runs of the same case)."""
+    return solve(scenario, t_end)
 
 
 def reference_at(scenario: Scenario, traj: Trajectory) -> Trajectory:
     """The exact solution of ``scenario`` sampled at the run's times."""
-    return solve(scenario, float(traj.t[-1])).sample(traj.t)
+    return solution(scenario, float(traj.t[-1])).sample(traj.t)
 
 
 def max_error_xs(scenario: Scenario, traj: Trajectory) -> float:
-    """max |x - x_ref| / x_s against the exact solution at the run's samples."""
-    return float(np.max(np.abs(traj.x - reference_at(scenario, traj).x)) / scenario.x_s)
+    """max |x - x_ref| against ``scenario``'s exact solution at the run's samples, in x_s
+    of the run's own scenario (the problem's length scale, also where ``scenario`` is the
+    one-coefficient system a friction mode simulates)."""
+    ref = reference_at(scenario, traj)
+    return float(np.max(np.abs(traj.x - ref.x)) / traj.scenario.x_s)
 
 
 def event_kinds(traj: Trajectory) -> list[str]:
     """Event kinds of a run, from the harness's own event extraction."""
     return [e.kind for e in extract_events(traj)]
+
+
+def reference_kinds(scenario: Scenario, traj: Trajectory) -> list[str]:
+    """Event kinds of ``scenario``'s exact solution over the run's span."""
+    return [e.kind for e in solution(scenario, float(traj.t[-1])).events]
+
+
+def creep_xs(traj: Trajectory, *, prescribed: bool = False) -> float:
+    """How far a held block drifts: max |x - x_plate| / x_s over the run, against the
+    engine's own plate, or (``prescribed``) against x_b(t), which adds the plate's
+    tracking error."""
+    s = traj.scenario
+    plate = s.plate_position(traj.t) if prescribed else traj.x_b
+    return float(np.max(np.abs(traj.x - plate)) / s.x_s)
+
+
+def reversal_needs(scenario: Scenario) -> NDArray[np.float64]:
+    """|f| / F_s at the reversals of ``scenario``'s first surface period: the friction a
+    stick would need where the relative velocity vanishes (m x_b'' + k x)."""
+    s = scenario
+    reversals = [e for e in solution(s, s.period_b).events if e.kind == "reversal"]
+    t, x = np.array([e.t for e in reversals]), np.array([e.x for e in reversals])
+    a_b = -s.amplitude * s.omega_b**2 * np.sin(s.omega_b * t)
+    return np.asarray(np.abs(s.stiffness * x + s.mass * a_b) / s.F_s)
+
+
+def sliding_samples(traj: Trajectory, rest_fraction: float) -> NDArray[np.bool_]:
+    """The samples where the block slides: |v_rel| above ``rest_fraction`` of the speed
+    scale max(A omega_b, x_s omega_n). The first sample counts as not sliding (it repeats
+    the first step's forces)."""
+    s = traj.scenario
+    scale = max(s.amplitude * s.omega_b, s.x_s * s.omega_n)
+    sliding = np.abs(traj.v_rel) > rest_fraction * scale
+    sliding[0] = False
+    return sliding
+
+
+def assert_coulomb_forces(
+    traj: Trajectory, *, rtol: float, rest_fraction: float
+) -> NDArray[np.bool_]:
+    """The engine's contact forces obey Coulomb's law with one coefficient per phase:
+    N = m g + P throughout, |f| within F_s, and F_k against the relative velocity in every
+    sliding sample (see `sliding_samples`), all to ``rtol`` relative. Returns the sliding
+    mask for further checks."""
+    s = traj.scenario
+    assert traj.normal is not None
+    np.testing.assert_allclose(traj.normal, s.normal_force, rtol=rtol)
+    assert np.all(np.abs(traj.friction) <= s.F_s * (1 + rtol))
+    sliding = sliding_samples(traj, rest_fraction)
+    np.testing.assert_allclose(
+        traj.friction[sliding], -np.sign(traj.v_rel[sliding]) * s.F_k, rtol=rtol
+    )
+    return sliding

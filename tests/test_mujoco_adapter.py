@@ -1,89 +1,179 @@
-"""MuJoCo adapters against the exact reference: the accuracy bars of issue 3.
+"""MuJoCo adapters against the exact reference: the accuracy bars of issue 3, for both
+variants and both profiles.
 
-Every run is a real MuJoCo simulation compared with `reference.solve`; the measured
-numbers are printed (``pytest -s``) so the findings for the untested combinations
-(``mujoco-contact`` accuracy, default profiles) are on record.
+Every run is a real MuJoCo simulation compared with `reference.solve` at dt = 1e-5. The
+bands are measured values (MuJoCo 3.x/4.0 on this machine) with their headroom; the
+default profile's results are findings and are asserted as such: MuJoCo's soft default
+constraints creep during a stick, and the stick-slip is lost.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from engine_cases import CONTINUOUS_STICK, STICK_SLIP
+from engine_cases import (
+    CONTINUOUS_STICK,
+    REVERSAL,
+    STICK_SLIP,
+    creep_xs,
+    event_kinds,
+    max_error_xs,
+    reference_kinds,
+)
 
-from compare.events import extract_events
 from engines import REGISTRY
 from engines.mujoco_adapter import MujocoJoint
-from reference import Scenario, solve
+from reference import Scenario, Trajectory
+
+pytest.importorskip("mujoco")
 
 DT = 1e-5
 VARIANTS = ("mujoco-joint", "mujoco-contact")
+COMBINATIONS = [(name, profile) for name in VARIANTS for profile in ("tuned", "default")]
+
+# (variant, profile): (low, high) of max|x - x_ref| / x_s on the stick-slip case over two
+# surface periods. Measured: joint tuned 1.23e-3 (first order in dt; issue 3's bar is
+# 1e-2), contact tuned 1.62e-2 (the contact's error floor: the block hops at every slip
+# onset); the bands are a factor 2 either way. The defaults are findings: 3.05 (joint)
+# and 4.83 x_s (contact) -- more than 1 x_s, the stick-slip is lost (see the events);
+# their bands are a factor 2 either way too, the lower end above 1 x_s.
+STICK_SLIP_ERRORS = {
+    ("mujoco-joint", "tuned"): (6e-4, 2.5e-3),
+    ("mujoco-contact", "tuned"): (8e-3, 3.2e-2),
+    ("mujoco-joint", "default"): (1.5, 6.1),
+    ("mujoco-contact", "default"): (2.4, 9.7),
+}
+# (variant, profile): (low, high) of the creep max|x - x_b(t)| / x_s over 20 surface
+# periods of continuous stick. Tuned: the plate's own tracking error (1.28e-7 joint,
+# 4.6e-8 contact measured; the block is on the plate body to 4e-16 x_s), bands a factor 3
+# either way, far inside issue 3's bar of 1e-4. Defaults, findings: the soft friction
+# constraint lets a held block creep 0.213 (joint) and 0.033 x_s (contact) measured,
+# bands a factor 2 either way.
+CREEP = {
+    ("mujoco-joint", "tuned"): (4e-8, 4e-7),
+    ("mujoco-contact", "tuned"): (1.5e-8, 1.5e-7),
+    ("mujoco-joint", "default"): (0.1, 0.43),
+    ("mujoco-contact", "default"): (1.6e-2, 6.6e-2),
+}
+# (variant, profile): (low, high) of max|x - x_ref| / x_s over the wiper's surface period.
+# Measured 7.5e-3 (joint tuned), 0.104 (contact tuned: its slip-onset hops, 140 times),
+# 2.45 and 3.22 x_s (defaults); bands a factor 2 either way.
+WIPER_ERRORS = {
+    ("mujoco-joint", "tuned"): (3.7e-3, 1.5e-2),
+    ("mujoco-contact", "tuned"): (5e-2, 0.21),
+    ("mujoco-joint", "default"): (1.2, 4.9),
+    ("mujoco-contact", "default"): (1.6, 6.4),
+}
 
 
-def _max_error_xs(traj, scenario: Scenario, t_end: float) -> float:
-    ref = solve(scenario, t_end).sample(np.clip(traj.t, 0.0, t_end))
-    return float(np.max(np.abs(traj.x - ref.x)) / scenario.x_s)
+@pytest.fixture(scope="module")
+def stick_slip() -> dict[tuple[str, str], Trajectory]:
+    s = STICK_SLIP
+    return {
+        (name, profile): REGISTRY[name].simulate(s, t_end=2 * s.period_b, dt=DT, profile=profile)
+        for name, profile in COMBINATIONS
+    }
 
 
-@pytest.mark.parametrize("name", VARIANTS)
-@pytest.mark.parametrize("profile", ["tuned", "default"])
-def test_stick_slip_case(name: str, profile: str) -> None:
-    s, t_end = STICK_SLIP, 2 * STICK_SLIP.period_b
-    traj = REGISTRY[name].simulate(s, t_end=t_end, dt=DT, profile=profile)
+@pytest.mark.parametrize(("name", "profile"), COMBINATIONS)
+def test_stick_slip_case(
+    stick_slip: dict[tuple[str, str], Trajectory], name: str, profile: str
+) -> None:
+    traj = stick_slip[(name, profile)]
     assert traj.ok, traj.message
-    err = _max_error_xs(traj, s, t_end)
-    kinds = [e.kind for e in extract_events(traj)]
-    ref_kinds = [e.kind for e in solve(s, t_end).events]
-    print(f"{name} {profile}: max|x - x_ref| = {err:.3g} x_s, events {kinds}")
-    assert np.isfinite(err)
-    # The servo holds the plate on x_b; ~1e-7 x_s measured, 1e-5 leaves room.
-    assert traj.meta["plate_tracking_error_xs"] < 1e-5
-    if name == "mujoco-joint" and profile == "tuned":
-        # Issue 3 bar: 1 % of x_s (1.2e-3 measured: first order in dt at 1e-5 s).
-        assert err < 0.01
-        assert kinds == ref_kinds
+    low, high = STICK_SLIP_ERRORS[(name, profile)]
+    err = max_error_xs(STICK_SLIP, traj)
+    assert low < err < high, f"max |x - x_ref| = {err:.3g} x_s"
+    # The servo holds the plate on x_b: 1.3e-7 .. 3.2e-7 x_s measured (all four), bar 3x
+    # the largest.
+    assert traj.meta["plate_tracking_error_xs"] < 1e-6
+    kinds, ref_kinds = event_kinds(traj), reference_kinds(STICK_SLIP, traj)
+    if profile == "tuned":
+        assert kinds == ref_kinds  # slip, 2 reversals, stick, slip, reversal
+    else:
+        # Finding: no stick at all (the reference has one); the block creeps through it.
+        assert "stick" in ref_kinds and "stick" not in kinds, kinds
 
 
-@pytest.mark.parametrize("name", VARIANTS)
-@pytest.mark.parametrize("profile", ["tuned", "default"])
+@pytest.mark.parametrize(("name", "profile"), COMBINATIONS)
+def test_switch_counts(
+    stick_slip: dict[tuple[str, str], Trajectory], name: str, profile: str
+) -> None:
+    """The switch's own counts (``meta``) on the stick-slip case. Tuned: exactly the
+    reference's slips and sticks (2 and 1), each slip's step redone. Default, a finding:
+    the switch grants sticks (4 joint, 5 contact measured) that the samples never show
+    as a stick phase -- the soft constraint lets the held block creep off the plate."""
+    traj = stick_slip[(name, profile)]
+    meta, ref_kinds = traj.meta, reference_kinds(STICK_SLIP, traj)
+    assert meta["redone_steps"] == meta["switch_slips"]  # redo: every slip step again
+    if profile == "tuned":
+        counts = (meta["switch_slips"], meta["switch_sticks"])
+        assert counts == (ref_kinds.count("slip"), ref_kinds.count("stick"))
+    else:
+        assert 2 <= meta["switch_sticks"] <= 10  # 4 and 5 measured: a factor 2 either way
+
+
+@pytest.mark.parametrize(("name", "profile"), COMBINATIONS)
 def test_continuous_sticking_creep(name: str, profile: str) -> None:
     s = CONTINUOUS_STICK
     traj = REGISTRY[name].simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile)
     assert traj.ok, traj.message
-    creep = float(np.max(np.abs(traj.x - s.plate_position(traj.t))) / s.x_s)
-    print(f"{name} {profile}: creep max|x - x_b| = {creep:.3g} x_s over 20 periods")
-    assert np.isfinite(creep)
+    low, high = CREEP[(name, profile)]
+    creep = creep_xs(traj, prescribed=True)
+    assert low < creep < high, f"max |x - x_b| = {creep:.3g} x_s"
     if profile == "tuned":
-        # Issue 3 bar: a held stick may creep at most 1e-4 x_s (measured ~1e-7, the
-        # plate's tracking error).
-        assert creep < 1e-4
+        # On the plate body the NoSlip sweep holds the block to rounding: 3e-18 (joint)
+        # and 4e-16 x_s (contact) measured; bar 25x the larger.
+        assert creep_xs(traj) < 1e-14
 
 
-@pytest.mark.parametrize("name", VARIANTS)
-@pytest.mark.parametrize("profile", ["tuned", "default"])
+@pytest.mark.parametrize(("name", "profile"), COMBINATIONS)
 def test_wiper_stick_count(name: str, profile: str) -> None:
+    """Section 5's wiper over one surface period (1.4e5 steps): the reference's 125 stick
+    phases. Tuned, both variants: all 125 (issue 3's bar: the same number). Default, a
+    finding: 0 (joint) and 2 (contact) measured -- the wiper's stick-slip is gone."""
     s = Scenario.wiper()
     traj = REGISTRY[name].simulate(s, t_end=s.period_b, dt=DT, profile=profile)
     assert traj.ok, traj.message
-    sticks = sum(e.kind == "stick" for e in extract_events(traj))
-    expected = solve(s, s.period_b).count("stick")
-    print(f"{name} {profile}: wiper {sticks} stick phases, reference {expected}")
-    assert isinstance(traj.meta["switch_sticks"], int)  # the switch's own count is reported
-    if name == "mujoco-joint" and profile == "tuned":
-        assert sticks == expected  # issue 3 bar: the same number of stick phases
+    sticks = event_kinds(traj).count("stick")
+    expected = reference_kinds(s, traj).count("stick")
+    low, high = WIPER_ERRORS[(name, profile)]
+    err = max_error_xs(s, traj)
+    assert low < err < high, f"max |x - x_ref| = {err:.3g} x_s"
+    if profile == "tuned":
+        assert sticks == expected
+        # The switch grants a stick at each of them (joint: 125 exactly); the contact's
+        # hops add stops it grants that the samples do not show as sticks (139 measured,
+        # bar 1.25x the phases).
+        assert expected <= traj.meta["switch_sticks"] <= 1.25 * expected
+    else:
+        assert sticks <= 5, sticks
 
 
-def test_redo_beats_predict() -> None:
-    """The kept slip check (redo the step) is the more accurate one (1.2e-3 vs 1.8e-3)."""
-    s, t_end = STICK_SLIP, 2 * STICK_SLIP.period_b
-    errors = {
-        check: _max_error_xs(
-            MujocoJoint(slip_check=check).simulate(s, t_end=t_end, dt=DT), s, t_end
-        )
-        for check in ("redo", "predict")
-    }
-    print(f"mujoco-joint slip check errors [x_s]: {errors}")
-    assert errors["redo"] <= errors["predict"]
+@pytest.mark.parametrize(
+    ("name", "measured"), [("mujoco-joint", 7.5e-4), ("mujoco-contact", 9.3e-3)]
+)
+def test_reversal_follows_the_papers_law(name: str, measured: float) -> None:
+    """Where a slide ends with |f| between eta and 1 the block slides on (eq. 15): the
+    switch keeps the reference's events kind for kind (its reversals stay reversals).
+    Errors measured 7.5e-4 (joint) and 9.3e-3 x_s (contact); bands a factor 2 either way."""
+    s = REVERSAL
+    traj = REGISTRY[name].simulate(s, t_end=s.period_b, dt=DT)
+    assert event_kinds(traj) == reference_kinds(s, traj)
+    err = max_error_xs(s, traj)
+    assert measured / 2 < err < 2 * measured, f"{err:.3g} x_s"
+
+
+def test_redo_beats_predict(stick_slip: dict[tuple[str, str], Trajectory]) -> None:
+    """The kept slip check (redo the step) is the more accurate one: measured 1.23e-3
+    against 1.83e-3 x_s with a predictive check (the README's 1.5x, 1.49 measured); bars
+    1.3x to 1.7x."""
+    s = STICK_SLIP
+    redo = max_error_xs(s, stick_slip[("mujoco-joint", "tuned")])
+    predict = max_error_xs(
+        s, MujocoJoint(slip_check="predict").simulate(s, t_end=2 * s.period_b, dt=DT)
+    )
+    assert 1.3 < predict / redo < 1.7, (redo, predict)
 
 
 @pytest.mark.parametrize("name", VARIANTS)
@@ -113,15 +203,6 @@ def test_contact_reports_normal_force() -> None:
     # Before the first slip (1.4 ms) the block rests: N = m g + P to 1e-6 (the settle).
     assert traj.normal is not None
     np.testing.assert_allclose(traj.normal, s.normal_force, rtol=1e-6)
-
-
-@pytest.mark.parametrize("name", VARIANTS)
-def test_capabilities_are_honest(name: str) -> None:
-    caps = REGISTRY[name].capabilities
-    assert not caps.native_static_kinetic
-    assert "native" not in caps.friction_modes
-    with pytest.raises(ValueError, match="friction must be one of"):
-        REGISTRY[name].simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
 
 
 def test_bad_slip_check() -> None:
