@@ -15,13 +15,15 @@ from engine_cases import (
     CONTINUOUS_STICK,
     REVERSAL,
     STICK_SLIP,
+    assert_coulomb_forces,
+    creep_xs,
     event_kinds,
     max_error_xs,
+    reference_kinds,
 )
 
 from engines.bullet_adapter import BulletEngine, build_model
 from reference import Scenario, Trajectory
-from reference.solver import solve
 
 pybullet = pytest.importorskip("pybullet")
 
@@ -67,8 +69,7 @@ def test_stick_slip_error_is_first_order_in_dt(stick_slip: dict[str, Trajectory]
 @pytest.mark.parametrize("profile", ["default", "tuned"])
 def test_stick_slip_events_kind_for_kind(stick_slip: dict[str, Trajectory], profile: str) -> None:
     traj = stick_slip[profile]
-    sol = solve(STICK_SLIP, float(traj.t[-1]))
-    assert event_kinds(traj) == [e.kind for e in sol.events]
+    assert event_kinds(traj) == reference_kinds(STICK_SLIP, traj)
 
 
 def test_plate_tracks_the_prescribed_motion(stick_slip: dict[str, Trajectory]) -> None:
@@ -85,18 +86,10 @@ def test_friction_and_normal_forces(stick_slip: dict[str, Trajectory]) -> None:
     within F_s in sticks, N = m g + P, and relative rest in sticks. Tolerance 1e-10
     relative: measured 4.4e-12 (a resting contact at the slop depth, solved exactly). The
     case slides 91 % of its samples and sticks 9 %."""
-    s, rel = STICK_SLIP, 1e-10
-    traj = stick_slip["tuned"]
-    assert traj.normal is not None
-    np.testing.assert_allclose(traj.normal, s.normal_force, rtol=rel)
-    assert np.all(np.abs(traj.friction) <= s.F_s * (1 + rel))
-    scale = max(s.amplitude * s.omega_b, s.x_s * s.omega_n)
-    sliding = np.abs(traj.v_rel) > REST_FRACTION * scale
-    sliding[0] = False  # the start repeats the first step's forces
+    s, traj = STICK_SLIP, stick_slip["tuned"]
+    sliding = assert_coulomb_forces(traj, rtol=1e-10, rest_fraction=REST_FRACTION)
     assert sliding.sum() > 0.5 * len(traj.t) and (~sliding).sum() > 0.05 * len(traj.t)
-    np.testing.assert_allclose(
-        traj.friction[sliding], -np.sign(traj.v_rel[sliding]) * s.F_k, rtol=rel
-    )
+    scale = max(s.amplitude * s.omega_b, s.x_s * s.omega_n)
     assert np.max(np.abs(traj.v_rel[~sliding])) < 1e-15 * scale
 
 
@@ -108,7 +101,7 @@ def test_one_coefficient_matches_the_reference(profile: str) -> None:
     traj = ENGINE.simulate(s, t_end=2 * s.period_b, dt=DT, friction="kinetic", profile=profile)
     bar = {"default": 5.6e-4, "tuned": 1.3e-5}[profile]
     assert max_error_xs(s, traj) < bar
-    assert event_kinds(traj) == [e.kind for e in solve(s, float(traj.t[-1])).events]
+    assert event_kinds(traj) == reference_kinds(s, traj)
 
 
 def test_default_damping_decays_a_free_oscillation() -> None:
@@ -133,8 +126,7 @@ def test_continuous_stick_creep(profile: str) -> None:
     """Issue 3's bar, 1e-4 x_s over 20 surface periods; measured exactly 0: the block
     moves with the plate's solved velocity, to the last bit."""
     s = CONTINUOUS_STICK
-    traj = ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile)
-    creep = np.max(np.abs(traj.x - traj.x_b)) / s.x_s
+    creep = creep_xs(ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile))
     assert creep < 1e-12, f"max |x - x_b| = {creep:.3g} x_s"
 
 
@@ -142,13 +134,8 @@ def test_reversal_follows_the_papers_law() -> None:
     """Where a slide ends with |f| between eta and 1 the block slides on (eq. 15): the
     switch keeps the reference's events, error measured 7.8e-4 x_s (bar 1e-3)."""
     s = REVERSAL
-    sol = solve(s, s.period_b + 10 * DT)
-    reversals = [e for e in sol.events if e.kind == "reversal"]
-    a_b = -s.amplitude * s.omega_b**2 * np.sin(s.omega_b * np.array([e.t for e in reversals]))
-    f = np.abs(s.stiffness * np.array([e.x for e in reversals]) + s.mass * a_b) / s.F_s
-    assert len(f) > 0 and np.all((s.eta < f) & (f < 1)), f"the case must distinguish: {f}"
     traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
-    assert event_kinds(traj) == [e.kind for e in sol.events]
+    assert event_kinds(traj) == reference_kinds(s, traj)
     assert max_error_xs(s, traj) < 1e-3
 
 
@@ -218,16 +205,6 @@ def test_runs_leave_no_client_connected() -> None:
 
 def _connected_clients() -> list[int]:
     return [c for c in range(64) if pybullet.isConnected(physicsClientId=c)]
-
-
-def test_capabilities_are_honest() -> None:
-    caps = ENGINE.capabilities
-    assert not caps.native_static_kinetic
-    assert caps.normal_force and not caps.stick_flag
-    assert "native" not in caps.friction_modes
-    assert "emulation" in caps.notes
-    with pytest.raises(ValueError, match="friction must be one of"):
-        ENGINE.simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
 
 
 def test_import_banner_is_silenced() -> None:

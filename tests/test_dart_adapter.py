@@ -13,31 +13,29 @@ from engine_cases import (
     CONTINUOUS_STICK,
     REVERSAL,
     STICK_SLIP,
+    assert_coulomb_forces,
+    creep_xs,
     event_kinds,
     max_error_xs,
+    reference_kinds,
+    sliding_samples,
+    solution,
 )
 
 from compare.events import segment
 from engines.dart_adapter import BLOCK_SIZE, DartEngine, build_model
 from reference import STICK, Scenario, Trajectory
-from reference.solver import solve
 
 dart = pytest.importorskip("dartpy")
 
 DT = 1e-5
 ENGINE = DartEngine()
-#: Relative speed under which a sample is at rest, as a fraction of A omega_b. DART's
-#: stick leaves the relative velocity exactly 0 (the plate's velocity is the commanded
-#: secant, the LCP holds the block to it); a slide sample is at least one step of
-#: friction deceleration away (measured >= 9e-4 of the scale).
+#: Relative speed under which a sample is at rest, as a fraction of the speed scale
+#: max(A omega_b, x_s omega) (`engine_cases.sliding_samples`). DART's stick leaves the
+#: relative velocity exactly 0 (the plate's velocity is the commanded secant, the LCP
+#: holds the block to it); a slide sample is at least one step of friction deceleration
+#: away (measured >= 9e-4 of the scale).
 REST_FRACTION = 1e-9
-
-
-def _sliding(traj: Trajectory) -> np.ndarray:
-    s = traj.scenario
-    sliding = np.abs(traj.v - traj.v_b) > REST_FRACTION * s.amplitude * s.omega_b
-    sliding[0] = False  # the start repeats the first step's forces
-    return sliding
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +55,7 @@ def test_stick_slip_accuracy(runs: dict[str, Trajectory]) -> None:
 
 
 def test_stick_slip_events_kind_for_kind(runs: dict[str, Trajectory]) -> None:
-    sol = solve(STICK_SLIP, float(runs["tuned"].t[-1]))
-    assert event_kinds(runs["tuned"]) == [e.kind for e in sol.events]
+    assert event_kinds(runs["tuned"]) == reference_kinds(STICK_SLIP, runs["tuned"])
 
 
 @pytest.mark.parametrize("profile", ["tuned", "default"])
@@ -67,14 +64,8 @@ def test_friction_and_normal_forces(runs: dict[str, Trajectory], profile: str) -
     velocity in every slide, within F_s in sticks. Measured exact to rounding (0 relative
     deviation; one rigid contact, the PGS fallback converges on it); the tolerance 1e-12
     leaves a few ulps."""
-    traj, s = runs[profile], STICK_SLIP
-    assert traj.normal is not None
-    np.testing.assert_allclose(traj.normal, s.normal_force, rtol=1e-12)
-    sliding = _sliding(traj)
-    np.testing.assert_allclose(
-        traj.friction[sliding], -np.sign(traj.v_rel[sliding]) * s.F_k, rtol=1e-12
-    )
-    assert np.all(np.abs(traj.friction) <= s.F_s * (1 + 1e-12))
+    traj = runs[profile]
+    sliding = assert_coulomb_forces(traj, rtol=1e-12, rest_fraction=REST_FRACTION)
     assert np.all(traj.v_rel[~sliding] == 0.0)  # a DART stick is exact
 
 
@@ -91,7 +82,7 @@ def test_stick_friction_is_the_predicted_force(runs: dict[str, Trajectory], prof
         v_star = v - DT * k * x / m
     else:
         v_star = (m * v - DT * k * x) / (m + DT * DT * k)
-    stuck = ~_sliding(traj)[1:]
+    stuck = ~sliding_samples(traj, REST_FRACTION)[1:]
     needed = m * (plate - v_star) / DT
     assert stuck.sum() > 100
     assert np.max(np.abs(needed[stuck] - traj.friction[1:][stuck])) < 1e-12 * s.F_s
@@ -108,8 +99,7 @@ def test_continuous_stick_creep() -> None:
     the commanded plate velocity and the rigid LCP contact hold the block to the plate."""
     s = CONTINUOUS_STICK
     for profile in ("tuned", "default"):
-        traj = ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile)
-        creep = np.max(np.abs(traj.x - traj.x_b)) / s.x_s
+        creep = creep_xs(ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT, profile=profile))
         assert creep < 1e-14, f"{profile}: max |x - x_b| = {creep:.3g} x_s"
 
 
@@ -120,9 +110,9 @@ def test_wiper_stick_phases() -> None:
     8.5e-3."""
     s = Scenario.wiper()
     traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
-    sol = solve(s, float(traj.t[-1]))
+    sol = solution(s, float(traj.t[-1]))
     assert len(segment(traj).runs(STICK)) == sum(p.kind == "stick" for p in sol.phases)
-    assert event_kinds(traj) == [e.kind for e in sol.events]
+    assert event_kinds(traj) == reference_kinds(s, traj)
     assert max_error_xs(s, traj) < 8.5e-3
 
 
@@ -130,10 +120,8 @@ def test_reversal_follows_the_papers_law() -> None:
     """Where a slide ends with |f| between eta and 1 the block slides on (eq. 15): the
     predictive check keeps the reference's events; measured 7.8e-4 x_s, bar 1e-3."""
     s = REVERSAL
-    sol = solve(s, s.period_b + 10 * DT)
-    assert any(e.kind == "reversal" for e in sol.events)
     traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
-    assert event_kinds(traj) == [e.kind for e in sol.events]
+    assert event_kinds(traj) == reference_kinds(s, traj)
     err = max_error_xs(s, traj)
     assert err < 1e-3, f"{err:.3g} x_s"
 
@@ -146,7 +134,6 @@ def test_default_profile_is_measured_and_worse(runs: dict[str, Trajectory]) -> N
         max_error_xs(STICK_SLIP, runs["default"]),
         max_error_xs(STICK_SLIP, runs["tuned"]),
     )
-    print(f"dart error [x_s]: default {default:.3g}, tuned {tuned:.3g}")
     assert 2.0e-2 < default < 2.8e-2
     assert default > 10 * tuned
     assert (runs["default"].meta["spring"], runs["tuned"].meta["spring"]) == ("joint", "force")
@@ -236,13 +223,3 @@ def test_modes_and_meta(runs: dict[str, Trajectory]) -> None:
     traj = runs["tuned"]
     assert traj.meta["coefficient_switches"] == 3
     assert traj.meta["settings"]["secondary_lcp_solver"] == "PgsBoxedLcpSolver"
-
-
-def test_capabilities_are_honest() -> None:
-    caps = ENGINE.capabilities
-    assert not caps.native_static_kinetic
-    assert "native" not in caps.friction_modes
-    assert caps.normal_force
-    assert "emulated" in caps.notes
-    with pytest.raises(ValueError, match="friction must be one of"):
-        ENGINE.simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")

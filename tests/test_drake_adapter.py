@@ -10,14 +10,22 @@ only on the stick-slip case.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
-from engine_cases import CONTINUOUS_STICK, STICK_SLIP
+from engine_cases import (
+    CONTINUOUS_STICK,
+    STICK_SLIP,
+    creep_xs,
+    event_kinds,
+    max_error_xs,
+    reference_kinds,
+)
 
-from compare.events import extract_events
 from engines import REGISTRY
-from engines.drake_adapter import ContinuousSettings, DrakeContinuous
-from reference import Scenario, Trajectory, solve
+from engines.drake_adapter import ContinuousSettings, DrakeContinuous, DrakeDiscrete
+from reference import Scenario
 
 DT = 1e-5
 
@@ -29,13 +37,6 @@ def _reference_scenario(s: Scenario, mode: str) -> Scenario:
     if mode == "static":
         return s.replace(mu_k=s.mu_s)
     return s
-
-
-def _max_error_xs(traj: Trajectory, scenario: Scenario, t_end: float) -> float:
-    """max|x - x_ref| against ``scenario``'s solution, in x_s of the run's own scenario
-    (the problem's length scale whatever single coefficient a mode uses)."""
-    ref = solve(scenario, t_end).sample(np.clip(traj.t, 0.0, t_end))
-    return float(np.max(np.abs(traj.x - ref.x)) / traj.scenario.x_s)
 
 
 def _step5(s: np.ndarray) -> np.ndarray:
@@ -68,9 +69,8 @@ def test_stick_slip_case(name: str, mode: str, profile: str) -> None:
     traj = REGISTRY[name].simulate(s, t_end=t_end, dt=DT, friction=mode, profile=profile)
     assert traj.ok, traj.message
     ref_s = _reference_scenario(s, mode)
-    err = _max_error_xs(traj, ref_s, t_end)
-    kinds = [e.kind for e in extract_events(traj)]
-    ref_kinds = [e.kind for e in solve(ref_s, t_end).events]
+    err = max_error_xs(ref_s, traj)
+    kinds, ref_kinds = event_kinds(traj), reference_kinds(ref_s, traj)
     rate = traj.run.steps / traj.run.wall_time
     print(f"{name} {mode} {profile}: max|x - x_ref| = {err:.3g} x_s, {rate:.3g} samples/s")
     low, high = STICK_SLIP_ERRORS[(name, mode, profile)]
@@ -98,7 +98,7 @@ def test_stribeck_stick_is_a_creep(stiction_tolerance: float) -> None:
     engine = DrakeContinuous(ContinuousSettings(stiction_tolerance, "runge_kutta3", 1e-7))
     traj = engine.simulate(s, t_end=t_end, dt=DT)
     assert traj.ok, traj.message
-    creep = float(np.max(np.abs(traj.x - traj.x_b)) / s.x_s)
+    creep = creep_xs(traj)
     print(f"v_s = {stiction_tolerance:g}: creep max|x - x_plate| = {creep:.3g} x_s")
     # 1.03 x_s per (m/s) of v_s measured (at 1e-3 and 1e-4 alike).
     assert 0.9 * stiction_tolerance / 1e-3 < creep / 1.03e-3 < 1.1 * stiction_tolerance / 1e-3
@@ -117,8 +117,7 @@ def test_discrete_sticking_creep(profile: str) -> None:
         s, t_end=20 * s.period_b, dt=DT, friction="static", profile=profile
     )
     assert traj.ok, traj.message
-    creep = float(np.max(np.abs(traj.x - traj.x_b)) / s.x_s)
-    absolute = float(np.max(np.abs(traj.x - s.plate_position(traj.t))) / s.x_s)
+    creep, absolute = creep_xs(traj), creep_xs(traj, prescribed=True)
     print(f"drake-discrete {profile}: creep {creep:.3g} x_s on the plate, {absolute:.3g} on x_b")
     # Against x_b the plate's own tracking error dominates (1.6e-4 / 2.1e-4 x_s measured);
     # on the plate the regularised stick creeps 4.3e-7 x_s (TAMSI, v_s = 1e-6) and
@@ -127,14 +126,24 @@ def test_discrete_sticking_creep(profile: str) -> None:
     assert creep < (2e-6 if profile == "tuned" else 1.3e-4)
 
 
-def test_continuous_sliding_friction_is_kinetic() -> None:
-    """Beyond 3 v_s the reported contact friction is mu_k N (Stribeck's plateau)."""
-    s = STICK_SLIP
+def test_native_mode_breaks_away_at_F_s_and_slides_at_F_k() -> None:
+    """What ``"native"`` (mu_s != mu_k, declared by drake-continuous only) does: the block
+    holds up to F_s and breaks away there, at a slip speed near v_s (the Stribeck peak;
+    measured max|f| = (1 - 1.7e-6) F_s at |v_rel| = 1.02 v_s), and beyond 3 v_s the
+    friction is F_k = eta F_s (measured to 5e-13 relative). Tolerances: 1e-5 of F_s for
+    the peak (the sampled friction passes the peak within a step), 0.5 .. 2 v_s for where,
+    1e-9 on the plateau."""
+    s, v_s = STICK_SLIP, 1e-4  # Drake's default stiction tolerance
     traj = REGISTRY["drake-continuous"].simulate(s, t_end=5e-3, dt=DT, profile="default")
-    sliding = np.abs(traj.v - traj.v_b) > 3e-4  # 3 v_s at the default v_s = 1e-4
+    assert traj.run.friction == "native"
+    friction, slip_speed = np.abs(traj.friction), np.abs(traj.v_rel)
+    peak = int(np.argmax(friction))
+    assert abs(friction[peak] / s.F_s - 1) < 1e-5
+    assert 0.5 * v_s < slip_speed[peak] < 2 * v_s
+    sliding = slip_speed > 3 * v_s
     assert sliding.sum() > 100
-    np.testing.assert_allclose(np.abs(traj.friction[sliding]), s.F_k, rtol=1e-9)
-    assert np.max(np.abs(traj.friction)) <= s.F_s * (1 + 1e-9)
+    np.testing.assert_allclose(friction[sliding], s.F_k, rtol=1e-9)
+    assert np.max(friction) <= s.F_s * (1 + 1e-9)
 
 
 def test_discrete_static_mode_uses_mu_s() -> None:
@@ -144,18 +153,29 @@ def test_discrete_static_mode_uses_mu_s() -> None:
     assert np.isclose(np.max(np.abs(traj.friction)), s.F_s, rtol=1e-6)
 
 
-def test_capabilities_are_honest() -> None:
-    cont = REGISTRY["drake-continuous"].capabilities
-    assert cont.native_static_kinetic and "native" in cont.friction_modes
-    assert "creep" in cont.notes
-    disc = REGISTRY["drake-discrete"].capabilities
-    assert not disc.native_static_kinetic
-    assert set(disc.friction_modes) == {"kinetic", "static"}
-    assert "ignores the static coefficient" in disc.notes
-    for name in ("drake-continuous", "drake-discrete"):
-        caps = REGISTRY[name].capabilities
-        assert caps.normal_force and not caps.stick_flag
-        with pytest.raises(ValueError, match="friction must be one of"):
-            REGISTRY[name].simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="switch")
-    with pytest.raises(ValueError, match="friction must be one of"):
-        REGISTRY["drake-discrete"].simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
+class _DiscreteGivenBoth(DrakeDiscrete):
+    """drake-discrete with a ``"native"`` mode: Drake gets CoulombFriction(mu_s, mu_k)."""
+
+    capabilities = replace(
+        DrakeDiscrete.capabilities,
+        native_static_kinetic=True,
+        friction_modes=("native", *DrakeDiscrete.capabilities.friction_modes),
+    )
+
+
+@pytest.mark.parametrize("profile", ["tuned", "default"])
+def test_discrete_solver_ignores_the_static_coefficient(profile: str) -> None:
+    """Why drake-discrete declares no ``"native"`` mode: given mu_s != mu_k, Drake's
+    discrete solvers (TAMSI tuned, SAP/lagged default) run exactly the ``"kinetic"``
+    trajectory, bit for bit (measured), and the friction never exceeds F_k."""
+    s = STICK_SLIP
+    both = _DiscreteGivenBoth().simulate(s, t_end=5e-3, dt=DT, friction="native", profile=profile)
+    kinetic = REGISTRY["drake-discrete"].simulate(
+        s, t_end=5e-3, dt=DT, friction="kinetic", profile=profile
+    )
+    assert both.ok and kinetic.ok
+    np.testing.assert_array_equal(both.x, kinetic.x)
+    np.testing.assert_array_equal(both.friction, kinetic.friction)
+    # Measured max|f| = (1 + 3e-13) F_k (TAMSI) and (1 - 1.5e-9) F_k (lagged); F_s is
+    # 1.5 F_k, so 1e-8 of headroom tells the two bounds apart by far.
+    assert np.max(np.abs(both.friction)) <= s.F_k * (1 + 1e-8)

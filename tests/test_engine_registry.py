@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from engine_cases import REVERSAL, reversal_needs
 
 import engines
-from engines import PROFILES, REGISTRY, Engine
+from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine
 from reference import Scenario, Trajectory
 
 SCENARIO = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
@@ -82,9 +83,11 @@ def test_output_is_finite_with_consistent_shapes(
         assert arr is None or arr.shape == (n,), key
     if traj.normal is not None:
         assert np.all(np.isfinite(traj.normal))
-    assert (traj.normal is not None) == _engine(name).capabilities.normal_force
-    run = traj.run
     engine = _engine(name)
+    assert (traj.normal is not None) == engine.capabilities.normal_force
+    assert (traj.stuck is not None) == engine.capabilities.stick_flag
+    assert traj.phase is None  # an engine does not know its phases exactly
+    run = traj.run
     assert (run.variant, run.engine, run.version) == (name, engine.package, engine.version)
     assert (run.friction, run.profile, run.dt, run.record_every) == (mode, profile, DT, 1)
     assert run.steps == len(traj.t) - 1  # every step recorded, from t = 0
@@ -175,6 +178,18 @@ def test_bad_input_is_a_value_error(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", list(REGISTRY))
+def test_undeclared_friction_modes_raise(name: str) -> None:
+    """A mode the capabilities do not declare is refused, naming the ones they do (the
+    declared ones all run: every case above)."""
+    engine = _engine(name)
+    undeclared = [m for m in FRICTION_MODES if m not in engine.capabilities.friction_modes]
+    for mode in undeclared:
+        with pytest.raises(ValueError, match="friction must be one of") as info:
+            engine.simulate(SCENARIO, t_end=T_END, dt=DT, friction=mode)
+        assert str(list(engine.capabilities.friction_modes)) in str(info.value)
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
 def test_run_spec_is_the_validated_run(name: str) -> None:
     """`Engine.run_spec` is what `simulate` hands the adapter: defaults filled in (the
     default friction, relative rest on the plate), dt checked against `Engine.max_dt`."""
@@ -219,6 +234,15 @@ def test_bare_benchmark_hook(name: str) -> None:
             assert np.isfinite(rate) and rate > 0, (mode, profile)
     with pytest.raises(ValueError, match="dt must be in"):
         engine.bare_steps_per_second(SCENARIO, t_end=T_END, dt=SCENARIO.period_n)
+
+
+def test_reversal_case_tells_the_laws_apart() -> None:
+    """The adapters' reversal case (`engine_cases.REVERSAL`) is one where the paper's law
+    and "mu_s at every stop" differ: at each of its reversals the friction a stick would
+    need, |m x_b'' + k x|, lies between F_k and F_s (0.74 and 0.70 F_s, eta = 0.5)."""
+    needs = reversal_needs(REVERSAL)
+    assert len(needs) == 2
+    assert np.all((REVERSAL.eta < needs) & (needs < 1)), needs
 
 
 def test_registry_has_the_issue_variants() -> None:

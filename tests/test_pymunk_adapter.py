@@ -14,14 +14,17 @@ from engine_cases import (
     CONTINUOUS_STICK,
     REVERSAL,
     STICK_SLIP,
+    assert_coulomb_forces,
+    creep_xs,
     event_kinds,
-    reference_at,
+    max_error_xs,
+    reference_kinds,
+    solution,
 )
 
 from compare.events import segment
 from engines.pymunk_adapter import PymunkEngine, build_model
 from reference import STICK, Scenario, Trajectory
-from reference.solver import solve
 
 pytest.importorskip("pymunk")
 
@@ -44,39 +47,26 @@ def stick_slip() -> Trajectory:
 
 def test_stick_slip_accuracy(stick_slip: Trajectory) -> None:
     """Issue 3's bar, 0.01 x_s; measured 1.3e-3 x_s (first order in dt)."""
-    ref = reference_at(STICK_SLIP, stick_slip)
-    err = np.max(np.abs(stick_slip.x - ref.x)) / STICK_SLIP.x_s
+    err = max_error_xs(STICK_SLIP, stick_slip)
     assert err < 0.01, f"max |x - x_ref| = {err:.3g} x_s"
 
 
 def test_stick_slip_events_kind_for_kind(stick_slip: Trajectory) -> None:
-    sol = solve(STICK_SLIP, float(stick_slip.t[-1]))
-    assert event_kinds(stick_slip) == [e.kind for e in sol.events]
+    assert event_kinds(stick_slip) == reference_kinds(STICK_SLIP, stick_slip)
 
 
 def test_friction_and_normal_forces(stick_slip: Trajectory) -> None:
     """The contact impulse / dt: F_k against the relative velocity in every slide, within
     F_s in sticks, and N = m g + P. Tolerance 1e-9 relative: Chipmunk's impulses are exact
     to rounding (one body, one persistent contact), far below any discretisation error."""
-    s = STICK_SLIP
-    rel = 1e-9
-    assert stick_slip.normal is not None
-    np.testing.assert_allclose(stick_slip.normal, s.normal_force, rtol=rel)
-    assert np.all(np.abs(stick_slip.friction) <= s.F_s * (1 + rel))
-    scale = max(s.amplitude * s.omega_b, s.x_s * s.omega_n)
-    sliding = np.abs(stick_slip.v_rel) > REST_FRACTION * scale
-    sliding[0] = False  # the start repeats the first step's forces
-    np.testing.assert_allclose(
-        stick_slip.friction[sliding], -np.sign(stick_slip.v_rel[sliding]) * s.F_k, rtol=rel
-    )
+    assert_coulomb_forces(stick_slip, rtol=1e-9, rest_fraction=REST_FRACTION)
 
 
 def test_continuous_stick_creep() -> None:
     """Issue 3's bar, 1e-4 x_s over 20 surface periods; measured ~5e-17 x_s (rounding):
     the secant plate velocity and the consistent position track the plate exactly."""
     s = CONTINUOUS_STICK
-    traj = ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT)
-    creep = np.max(np.abs(traj.x - traj.x_b)) / s.x_s
+    creep = creep_xs(ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT))
     assert creep < 1e-4, f"max |x - x_b| = {creep:.3g} x_s"
 
 
@@ -85,8 +75,7 @@ def test_wiper_stick_phases() -> None:
     """Section 5's wiper over one surface period (1.4e5 steps): 127 stick phases."""
     s = Scenario.wiper()
     traj = ENGINE.simulate(s, t_end=s.period_b, dt=DT)
-    sol = solve(s, float(traj.t[-1]))
-    expected = sum(p.kind == "stick" for p in sol.phases)
+    expected = sum(p.kind == "stick" for p in solution(s, float(traj.t[-1])).phases)
     assert len(segment(traj).runs(STICK)) == expected
 
 
@@ -99,52 +88,35 @@ def test_reversal_follows_the_papers_law() -> None:
     0.05 x_s (measured 0.17 x_s) and shows a stick the reference does not have.
     """
     s = REVERSAL
-    sol = solve(s, s.period_b + 10 * DT)
-    reversals = [e for e in sol.events if e.kind == "reversal"]
-    a_b = -s.amplitude * s.omega_b**2 * np.sin(s.omega_b * np.array([e.t for e in reversals]))
-    f = np.abs(s.stiffness * np.array([e.x for e in reversals]) + s.mass * a_b) / s.F_s
-    assert len(f) > 0 and np.all((s.eta < f) & (f < 1)), f"the case must distinguish: {f}"
-
-    kinds = [e.kind for e in sol.events]
     for engine, matches in ((ENGINE, True), (VELOCITY_CHECK, False)):
         traj = engine.simulate(s, t_end=s.period_b, dt=DT)
-        err = np.max(np.abs(traj.x - sol.sample(traj.t).x)) / s.x_s
-        assert (event_kinds(traj) == kinds) is matches, engine.switch_check
+        err = max_error_xs(s, traj)
+        assert (event_kinds(traj) == reference_kinds(s, traj)) is matches, engine.switch_check
         assert (err < 0.01) if matches else (err > 0.05), f"{engine.switch_check}: {err:.3g}"
 
 
 def test_predictive_check_beats_velocity_test(stick_slip: Trajectory) -> None:
     """DESIGN's note (3-15x): measured 3.4x on the stick-slip case at dt = 1e-5
     (1.3e-3 against 4.5e-3 x_s); the bar is a factor 2."""
-    ref = reference_at(STICK_SLIP, stick_slip)
     plain = VELOCITY_CHECK.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT)
-    err_predictive = np.max(np.abs(stick_slip.x - ref.x))
-    err_velocity = np.max(np.abs(plain.x - ref.x))
-    assert err_velocity > 2 * err_predictive
+    assert max_error_xs(STICK_SLIP, plain) > 2 * max_error_xs(STICK_SLIP, stick_slip)
 
 
-def test_default_profile_is_measured_and_worse() -> None:
+def test_default_profile_is_measured_and_worse(stick_slip: Trajectory) -> None:
     """The default profile reads `body.position`, one step behind the solved velocity.
 
-    Its numbers are a finding (README): measured 4.7e-3 x_s on the stick-slip case and an
-    apparent creep of 1.3e-2 x_s in continuous stick (the one-step lag A omega_b dt), where
-    the tuned profile has 1.3e-3 and ~1e-16 x_s. The test asserts they are computed,
-    finite, and larger than the tuned ones.
+    Its numbers are a finding (README): measured 4.70e-3 x_s on the stick-slip case and an
+    apparent creep of 1.25e-2 x_s in continuous stick (the one-step lag A omega_b dt),
+    where the tuned profile has 1.32e-3 and 5e-17 x_s. Bands: a factor 2 either way of the
+    default's measurements, which stay above the tuned ones.
     """
-    numbers = {}
-    for profile in ("default", "tuned"):
-        traj = ENGINE.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT, profile=profile)
-        ref = reference_at(STICK_SLIP, traj)
-        stick = ENGINE.simulate(
-            CONTINUOUS_STICK, t_end=20 * CONTINUOUS_STICK.period_b, dt=DT, profile=profile
-        )
-        numbers[profile] = (
-            np.max(np.abs(traj.x - ref.x)) / STICK_SLIP.x_s,
-            np.max(np.abs(stick.x - stick.x_b)) / CONTINUOUS_STICK.x_s,
-        )
-    print(f"pymunk error, creep [x_s]: {numbers}")
-    assert np.all(np.isfinite(numbers["default"]))
-    assert all(d > t for d, t in zip(numbers["default"], numbers["tuned"], strict=True))
+    traj = ENGINE.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT, profile="default")
+    s = CONTINUOUS_STICK
+    stick = ENGINE.simulate(s, t_end=20 * s.period_b, dt=DT, profile="default")
+    err, creep = max_error_xs(STICK_SLIP, traj), creep_xs(stick)
+    assert 2.3e-3 < err < 9.4e-3, err
+    assert 6.2e-3 < creep < 2.5e-2, creep
+    assert err > 2 * max_error_xs(STICK_SLIP, stick_slip)
 
 
 def test_fast_path_equals_the_public_api() -> None:
@@ -167,14 +139,6 @@ def test_fast_path_equals_the_public_api() -> None:
         friction.append(jx * math.copysign(1.0, jy) / DT)
     np.testing.assert_array_equal(traj.x[1:], x)
     np.testing.assert_array_equal(traj.friction[1:], friction)
-
-
-def test_capabilities_are_honest() -> None:
-    caps = ENGINE.capabilities
-    assert not caps.native_static_kinetic
-    assert "native" not in caps.friction_modes
-    with pytest.raises(ValueError, match="friction must be one of"):
-        ENGINE.simulate(STICK_SLIP, t_end=1e-3, dt=DT, friction="native")
 
 
 def test_bad_switch_check() -> None:
