@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine, get
-from reference import Scenario, Trajectory
+from reference import RunInfo, Scenario, Trajectory
 
 from .files import InputError
 
@@ -44,6 +44,11 @@ class EngineRun:
     profile: str = "tuned"
     dt: float = 1e-5
 
+    @classmethod
+    def of(cls, run: RunInfo) -> EngineRun:
+        """The configuration a trajectory's provenance records."""
+        return cls(run.variant, run.friction, run.profile, run.dt)
+
     @property
     def engine(self) -> Engine:
         """The adapter of `variant`."""
@@ -56,8 +61,10 @@ class EngineRun:
 
     @property
     def slug(self) -> str:
-        """A file-name-safe name, e.g. ``pymunk_switch_tuned_1e-05``."""
-        return f"{self.variant}_{self.friction}_{self.profile}_{self.dt:g}"
+        """The run's name as a *source* of rows and recordings (beside ``"reference"``),
+        safe in file names, e.g. ``pymunk_switch_tuned_1e-05``; empty fields are left out."""
+        parts = (self.variant, self.friction, self.profile, f"{self.dt:g}")
+        return "_".join(p for p in parts if p)
 
     def validate(self, scenario: Scenario) -> None:
         """Check that the run can be made on ``scenario``.

@@ -1,7 +1,7 @@
 """Stick/slide segmentation of a sampled `Trajectory`, its events, and event matching.
 
-A sampled run is cut into runs of samples that stick or slide, from the best source it
-has, in this order:
+A sampled run is cut into runs of samples that stick or slide, by the best rule its data
+allow, in this order:
 
 1. ``phase``: the exact phase codes (the reference has them);
 2. ``stuck``: the engine's own stick flag, trusted as it is (a sliding sample takes the
@@ -108,10 +108,10 @@ class Segmentation:
         Phase code of each run; consecutive runs differ.
     velocity : ndarray
         The relative velocity [m/s] the segmentation used (smoothed for ``"velocity"``).
-    source : {"phase", "stuck", "velocity", "empty"}
+    rule : {"phase", "stuck", "velocity", "empty"}
         Which rule made it (module docstring).
     v_enter, v_leave : float
-        Thresholds [m/s] of the velocity rule; NaN for the other sources.
+        Thresholds [m/s] of the velocity rule; NaN for the other rules.
     """
 
     codes: NDArray[np.int8]
@@ -119,7 +119,7 @@ class Segmentation:
     ends: NDArray[np.intp]
     run_codes: NDArray[np.int8]
     velocity: NDArray[np.float64]
-    source: str
+    rule: str
     v_enter: float = float("nan")
     v_leave: float = float("nan")
 
@@ -395,11 +395,11 @@ def _slide_codes(stuck: NDArray[np.bool_], vel: NDArray[np.float64]) -> NDArray[
     return np.where(stuck, np.int8(STICK), filled).astype(np.int8)
 
 
-def _from_codes(codes: NDArray[np.int8], vel: NDArray[np.float64], source: str) -> Segmentation:
+def _from_codes(codes: NDArray[np.int8], vel: NDArray[np.float64], rule: str) -> Segmentation:
     if not np.isin(codes, (STICK, SLIDE_POS, SLIDE_NEG)).all():
         raise ValueError(f"phase codes must be in {{-1, 0, 1}}, got {np.unique(codes)!r}")
     starts, ends = _run_bounds(codes)
-    return Segmentation(codes, starts, ends, codes[starts], vel, source)
+    return Segmentation(codes, starts, ends, codes[starts], vel, rule)
 
 
 def _line_zero(

@@ -231,7 +231,7 @@ def friction_metrics(run: Trajectory, segmentation: Segmentation | None = None) 
     s = run.scenario
     x_rel, f = run.x_rel, np.abs(run.friction)
     trim = TRIM_SAMPLES
-    if seg.source == "velocity":
+    if seg.rule == "velocity":
         trim += int(np.ceil(seg.v_enter / (s.x_s * s.omega_n**2 * sample_step(run))))
     creep, breakaway = [], []
     for a, b in seg.runs(STICK):

@@ -118,7 +118,7 @@ def test_events_found_where_they_are(with_phase: bool) -> None:
 def test_engine_stuck_flag_is_used_as_given() -> None:
     traj, truth = synthetic(PATTERN)
     flagged = replace(traj, phase=None, stuck=np.asarray(traj.phase == STICK))
-    assert segment(flagged).source == "stuck"
+    assert segment(flagged).rule == "stuck"
     assert _kinds(extract_events(flagged)) == _kinds(truth)
 
 

@@ -74,7 +74,7 @@ def test_series_come_back_sample_for_sample(scene) -> None:
 
 
 def test_phases_events_and_log(scene) -> None:
-    path, reference, (run, _) = scene
+    path, reference, (run, broken) = scene
     data = _columns(path)
     label = source_label(run)
     events = solve(SCENARIO, T_END).events  # the exact events mark the reference
@@ -88,8 +88,8 @@ def test_phases_events_and_log(scene) -> None:
         np.testing.assert_allclose(t, [e.t for e in events if e.kind == kind], atol=TIME_TOL)
     _, lines = _temporal(data[f"/{label}/log"], "TextLog:text")
     assert len(lines) >= len(extract_events(run))
-    _, failed = _temporal(data["/broken_dt" + f"{DT:g}".replace(".", "_") + "/log"],
-                          "TextLog:text")  # fmt: skip
+    assert source_label(broken) == f"broken_{DT:g}".replace(".", "_")  # no empty fields
+    _, failed = _temporal(data[f"/{source_label(broken)}/log"], "TextLog:text")
     assert failed == [["run failed: diverged"]]
 
 

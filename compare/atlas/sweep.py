@@ -3,7 +3,7 @@
 The work is cut into tasks: the reference in strips of cells (one Omega value, every
 alpha: a fraction of a second each), an engine configuration one cell per task (seconds).
 Tasks run on a Dask cluster -- an embedded `distributed.LocalCluster` with one
-single-threaded worker process per core by default, or the scheduler at ``--scheduler``.
+single-threaded worker process per core by default, or a running scheduler at an address.
 As each task finishes, the client writes its rows as one Parquet file of a hive-partitioned
 dataset,
 

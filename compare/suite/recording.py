@@ -25,7 +25,6 @@ by side, one column each, with the reference overlaid on every run's plots.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import uuid
@@ -40,6 +39,7 @@ from rerun.components import MarkerShape
 
 from reference import PHASE_NAMES, Trajectory
 
+from ..engine_runs import EngineRun
 from ..events import EventLike, default_match_window, extract_events, match_events, segment
 
 __all__ = [
@@ -91,18 +91,14 @@ _SERIES = (
 
 
 def source_label(traj: Trajectory) -> str:
-    """An entity-path-safe name for a run: variant, friction mode, profile and dt.
+    """A run's source name in the entity tree: its `EngineRun.slug`, path-safe.
 
     >>> from reference import RunInfo, Scenario
-    >>> info = RunInfo(variant="mujoco_joint", friction="switch", profile="tuned", dt=1e-5)
+    >>> info = RunInfo(variant="mujoco-joint", friction="switch", profile="tuned", dt=1e-4)
     >>> source_label(Trajectory.failed(Scenario.wiper(), "x", run=info))
-    'mujoco_joint_switch_tuned_dt1e-05'
+    'mujoco-joint_switch_tuned_0_0001'
     """
-    r = traj.run
-    parts = [r.variant or "run"] + [p for p in (r.friction, r.profile) if p]
-    if math.isfinite(r.dt):
-        parts.append(f"dt{r.dt:g}")
-    return re.sub(r"[^A-Za-z0-9_\-]", "_", "_".join(parts))
+    return re.sub(r"[^A-Za-z0-9_\-]", "_", EngineRun.of(traj.run).slug)
 
 
 def write_recording(
