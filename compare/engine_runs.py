@@ -2,8 +2,9 @@
 
 `EngineRun` is the one description of an engine run that the suite, the atlas and the
 command line share, and `EngineRun.validate` the one check of it; `installed_engines` is
-the one check of a list of engine names, and `expand` the one way a request ("these
-engines, these modes, these profiles, these steps") becomes runs. Every problem is an
+the one check of a list of engine names, `expand` the one way a request ("these engines,
+these modes, these profiles, these steps") becomes runs, and `headline` picks what a
+person sees first of each engine. Every problem is an
 `InputError` whose ``field`` names the argument (``engines``, ``friction``, ``profile``,
 ``dt``).
 """
@@ -20,7 +21,7 @@ from reference import RunInfo, Scenario, Trajectory
 
 from .files import InputError
 
-__all__ = ["EngineRun", "expand", "installed_engines"]
+__all__ = ["EngineRun", "expand", "headline", "installed_engines", "seconds"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,12 @@ class EngineRun:
     def label(self) -> str:
         """Short description, e.g. ``pymunk switch/tuned dt=1e-05``."""
         return f"{self.variant} {self.friction}/{self.profile} dt={self.dt:g}"
+
+    @property
+    def title(self) -> str:
+        """The run's name for people, e.g. ``pymunk · switch · tuned · 1e-5 s``."""
+        parts = (self.variant, self.friction, self.profile)
+        return " · ".join([*(p for p in parts if p), seconds(self.dt)])
 
     @property
     def slug(self) -> str:
@@ -112,6 +119,42 @@ class EngineRun:
             friction=self.friction,
             profile=self.profile,
         )
+
+
+def seconds(value: float) -> str:
+    """A duration the way people write it: ``1e-5 s``, ``3e-5 s``, ``0.01 s``, ``4.82e-6 s``.
+
+    >>> seconds(1e-5), seconds(3e-05), seconds(0.01), seconds(4.815966e-06), seconds(0.25)
+    ('1e-5 s', '3e-5 s', '0.01 s', '4.82e-6 s', '0.25 s')
+    """
+    if not math.isfinite(value) or value == 0 or 1e-3 <= abs(value) < 1e3:
+        return f"{value:.3g} s"
+    mantissa, exponent = f"{value:.2e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)} s"
+
+
+def headline(runs: Sequence[EngineRun]) -> list[EngineRun]:
+    """Each variant's headline run among ``runs``: the tuned profile, the mode closest to
+    the paper's law (`engines.Engine.default_friction`: native, else the switch) and the
+    finest dt -- or, where the runs lack it, the one closest to it in that order of
+    priority. One per variant, in the order the variants first appear.
+
+    >>> runs = [EngineRun("pymunk", "kinetic"), EngineRun("pymunk", "switch", dt=3e-5),
+    ...         EngineRun("pymunk", "switch", "default"), EngineRun("pymunk", "switch")]
+    >>> headline(runs)
+    [EngineRun(variant='pymunk', friction='switch', profile='tuned', dt=1e-05)]
+    """
+
+    def rank(run: EngineRun) -> tuple[bool, bool, float]:
+        engine = REGISTRY.get(run.variant)
+        paper_law = engine is not None and run.friction == engine.default_friction
+        return (run.profile != "tuned", not paper_law, run.dt)
+
+    best: dict[str, EngineRun] = {}
+    for run in runs:
+        if run.variant not in best or rank(run) < rank(best[run.variant]):
+            best[run.variant] = run
+    return list(best.values())
 
 
 def installed_engines(names: Sequence[str] | None = None) -> tuple[str, ...]:

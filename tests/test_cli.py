@@ -5,9 +5,11 @@ from __future__ import annotations
 import html
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 import pandas as pd
@@ -198,6 +200,41 @@ def test_solve_does_not_overwrite(tmp_path: Path) -> None:
 def test_view_missing_recording(tmp_path: Path) -> None:
     code, _, stderr = invoke("view", str(tmp_path / "none.rrd"))
     assert_bad_input(code, stderr, "does not exist")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_view_web_serves_on_localhost_and_says_what_to_forward(tmp_path: Path) -> None:
+    """``view --web`` serves the web viewer on 127.0.0.1 and prints the two ports a remote
+    user forwards (the HTTP page, and the gRPC stream it reads the recording from)."""
+    code, _, stderr = invoke("solve", "--alpha", "3", "--omega", "0.5", "--eta", "0.5",
+                             "--out", str(tmp_path))  # fmt: skip
+    assert code == 0, stderr
+    web, grpc = _free_port(), _free_port()
+    viewer = subprocess.Popen(
+        [sys.executable, "-c", "from compare.cli import app; app()", "view",
+         str(tmp_path / "reference.rrd"), "--web", "--web-port", str(web),
+         "--grpc-port", str(grpc)],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline, status = time.monotonic() + 60, None
+        while status is None and time.monotonic() < deadline:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=2) as page:
+                    status = page.status
+            except OSError:
+                time.sleep(0.3)
+        assert status == 200
+    finally:
+        os.killpg(viewer.pid, signal.SIGINT)
+        out, _ = viewer.communicate(timeout=30)
+    assert f"ssh -L {web}:127.0.0.1:{web} -L {grpc}:127.0.0.1:{grpc}" in out
+    assert f"http://localhost:{web}/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A{grpc}%2Fproxy" in out
 
 
 # --- --fail-on ---------------------------------------------------------------------------

@@ -8,6 +8,7 @@ finished so far stay in ``results.parquet``).
 from __future__ import annotations
 
 import base64
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -335,12 +336,37 @@ def sweep_command(
 @app.command("view")
 def view_command(
     recording: Annotated[Path, typer.Argument(help="A .rrd recording.")],
-    web: Annotated[bool, typer.Option("--web", help="Serve the web viewer on localhost.")] = False,
+    web: Annotated[
+        bool, typer.Option("--web", help="Serve the web viewer on localhost (remote hosts).")
+    ] = False,
+    web_port: Annotated[
+        int, typer.Option("--web-port", help="HTTP port of the web viewer.", min=1, max=65535)
+    ] = 9090,
+    grpc_port: Annotated[
+        int,
+        typer.Option("--grpc-port", help="Port the web viewer streams from.", min=1, max=65535),
+    ] = 9876,
 ) -> None:
-    """Open a recording in the rerun viewer (native window, or --web for a headless host)."""
+    """Open a recording in the rerun viewer: a native window, or with --web the web viewer
+    served on 127.0.0.1 (forward both ports to view it from another machine)."""
     if not recording.is_file():
         _fail(f"recording {recording} does not exist")
-    args = ["--web-viewer", "--bind", "127.0.0.1"] if web else []
+    args: list[str] = []
+    if web:
+        args = ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
+                "--port", str(grpc_port)]  # fmt: skip
+        url = (
+            f"http://localhost:{web_port}/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A{grpc_port}%2Fproxy"
+        )
+        out_console.print(
+            f"serving the web viewer on 127.0.0.1:{web_port}; it streams the recording from "
+            f"127.0.0.1:{grpc_port}. From another machine forward both ports,\n"
+            f"  ssh -L {web_port}:127.0.0.1:{web_port} -L {grpc_port}:127.0.0.1:{grpc_port} "
+            f"{socket.gethostname()}\nthen open {url}\nCtrl-C stops the viewer.",
+            markup=False,
+            highlight=False,
+            soft_wrap=True,
+        )
     code = subprocess.call([sys.executable, "-m", "rerun", *args, str(recording)])
     raise typer.Exit(code)
 

@@ -1,26 +1,32 @@
-"""A rerun recording (rerun-sdk 0.41) of one scenario: the reference and every engine run.
+"""A rerun recording (rerun-sdk 0.41) of one scenario: the reference and its engine runs.
 
 Everything lies on one ``sim_time`` timeline (a duration, seconds of simulated time), in
 the paper's units: positions in x_s, velocities in x_s omega, forces in F_s. Per source
-(``reference`` and one label per run, `source_label`) the entity tree is::
+(``reference``, or ``engines/<slug>`` for an engine run: `entity_root`) the entity tree is::
 
-    /<source>/x, /x_b, /x_rel, /v_rel, /friction   time series (Scalars)
-    /<source>/err_x                                x - x_ref, runs only
+    /<source>/x                                    block position (Scalars)
+    /reference/x_b                                 plate position (the engines drive theirs
+                                                   on it: tracking errors ~1e-7 x_s)
+    /<source>/err_x                                x - x_ref (the reference: its zero line)
+    /<source>/v_rel, /friction                     relative velocity, friction
     /<source>/phase                                stick / slide+ / slide- (StateChange)
     /<source>/events/slip, /stick, /reversal       event markers on x (SeriesPoints)
     /<source>/log                                  one line per event (TextLog)
-    /<source>/scene/plate, /block, /spring, /wall  the 2D animation (Boxes2D, LineStrips2D)
+    /reference/scene/plate, /wall, /spring, /block the 2D animation; a run's
+    /<source>/scene/block                          block is a ghost over it
     /scenario                                      the parameters (TextDocument)
 
-Long series go in with one `send_columns` call each; the relative velocity and the
-friction, which chatter in an engine's stick, plot with ``aggregation_policy="MinMax"``
-so a zoomed-out view keeps their envelope instead of averaging it to zero. A series longer
-than MAX_CURVE_POINTS keeps, in each of MAX_CURVE_POINTS / 2 consecutive buckets of
-samples, its smallest and its largest sample (`envelope`): every excursion's extreme
-stays, and a suite's recordings stay a few hundred MB instead of gigabytes. Phases and
-events always come from every sample. The 2D scene is downsampled to at most MAX_FRAMES
-frames. The default blueprint puts the sources side
-by side, one column each, with the reference overlaid on every run's plots.
+Each series is named for people in its legend (`EngineRun.title`, ``reference (exact)``).
+How much of each series is kept is set by what a screen shows: a series longer than its
+budget keeps, in each of budget / 2 consecutive stretches of samples, its smallest and its
+largest sample (`envelope`), so every excursion's extreme stays at its own time. The
+reference and each engine's headline run get `HEADLINE_POINTS` (a wide screen's pixels,
+twice over) and `HEADLINE_FRAMES` scene frames; every other run `OTHER_POINTS` and
+`OTHER_FRAMES`. Phases and events always come from every sample. The default blueprint is
+`compare.suite.viewer_layout`'s.
+
+`Recording` writes one as the runs come (a suite keeps no run in memory for it);
+`write_recording` writes one from runs at hand.
 """
 
 from __future__ import annotations
@@ -30,39 +36,54 @@ import re
 import uuid
 from collections.abc import Sequence
 from pathlib import Path
+from types import TracebackType
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 from numpy.typing import NDArray
 from rerun.components import MarkerShape
 
-from reference import PHASE_NAMES, Trajectory
+from reference import PHASE_NAMES, REFERENCE, Trajectory
 
-from ..engine_runs import EngineRun
+from ..engine_runs import EngineRun, headline
 from ..events import EventLike, default_match_window, extract_events, match_events, segment
+from .viewer_layout import blueprint
 
 __all__ = [
-    "MAX_CURVE_POINTS",
-    "MAX_FRAMES",
+    "HEADLINE_FRAMES",
+    "HEADLINE_POINTS",
+    "OTHER_FRAMES",
+    "OTHER_POINTS",
     "REFERENCE",
     "TIMELINE",
+    "Recording",
+    "entity_root",
     "envelope",
-    "source_label",
     "write_recording",
 ]
 
 TIMELINE = "sim_time"
-REFERENCE = "reference"
-#: Most frames of the 2D scene: enough to follow a slide, small next to the series.
-MAX_FRAMES = 2000
-#: Points per time series at most: a plot is a few thousand pixels wide, and 20,000 give the
-#: wiper case's ~126 stick-slip cycles per surface period ~160 points each.
-MAX_CURVE_POINTS = 20_000
+#: Points per series of the reference and the headline runs: a plot of the default layout
+#: is ~1,100 px wide (its data ~800 px) on a 1920 px screen, and the min-max envelope of
+#: 1,000 stretches draws every pixel column's extremes (the wiper's ~126 stick-slip cycles
+#: per surface period: ~16 points each). A point costs ~36 bytes (time, value, row id).
+HEADLINE_POINTS = 2_000
+#: Points per series of every other run: its envelope at 100 stretches, enough to see where
+#: and how far it departs from the reference; with the headline runs' 2,000 this keeps the
+#: default suite's 782 runs within 60 MB of recordings (~87 runs a scenario).
+OTHER_POINTS = 200
+#: Scene frames of the reference and the headline runs: 4 per natural period of the
+#: stick-slip cases (T_b = 2 T_n, 2 periods), about one per slip of the wiper.
+HEADLINE_FRAMES = 500
+#: Scene frames of every other run's ghost block.
+OTHER_FRAMES = 50
 #: Points of the drawn spring's zigzag.
 SPRING_POINTS = 24
+#: The name of the reference in every legend.
+REFERENCE_TITLE = "reference (exact)"
 
-_REF_COLOR = (40, 40, 40)
+_REF_COLOR = (240, 240, 240)  # near-white: the highest contrast on the viewer's dark theme
+_PLATE_COLOR = (150, 150, 150)
 _PALETTE = [
     (31, 119, 180),
     (255, 127, 14),
@@ -80,25 +101,132 @@ _EVENT_STYLE = {
     "stick": (MarkerShape.Circle, (46, 125, 50)),
     "reversal": (MarkerShape.Diamond, (106, 27, 154)),
 }
-#: The series of every source: entity name, legend, whether it chatters (MinMax).
-_SERIES = (
-    ("x", "x [x_s]", False),
-    ("x_b", "x_b [x_s]", False),
-    ("x_rel", "x - x_b [x_s]", False),
-    ("v_rel", "v - v_b [x_s omega]", True),
-    ("friction", "friction [F_s]", True),
-)
+#: The series every source has: entity name, whether it chatters (plotted MinMax, so a
+#: zoomed-out view keeps the envelope of an engine's stick chatter instead of its mean).
+_SERIES = (("x", False), ("v_rel", True), ("friction", True))
 
 
-def source_label(traj: Trajectory) -> str:
-    """A run's source name in the entity tree: its `EngineRun.slug`, path-safe.
+def entity_root(run: EngineRun) -> str:
+    """A run's entity root: ``engines/`` and its `EngineRun.slug`, path-safe. The viewer
+    draws a plot's series in the order of their paths, so ``engines/...`` before
+    ``reference``: the reference is drawn last, on top.
 
-    >>> from reference import RunInfo, Scenario
-    >>> info = RunInfo(variant="mujoco-joint", friction="switch", profile="tuned", dt=1e-4)
-    >>> source_label(Trajectory.failed(Scenario.wiper(), "x", run=info))
-    'mujoco-joint_switch_tuned_0_0001'
+    >>> entity_root(EngineRun("mujoco-joint", "switch", "tuned", 1e-4))
+    'engines/mujoco-joint_switch_tuned_0_0001'
     """
-    return re.sub(r"[^A-Za-z0-9_\-]", "_", EngineRun.of(traj.run).slug)
+    return "engines/" + re.sub(r"[^A-Za-z0-9_\-]", "_", run.slug)
+
+
+class Recording:
+    """A recording being written: the reference at once, each planned run as it comes.
+
+    Use as a context manager; the file appears at ``path`` whole when the block ends
+    without an exception (a temporary file beside it is renamed), or not at all.
+
+    Parameters
+    ----------
+    path : str or Path
+        Where to write; must not exist.
+    scenario_name : str
+        Shown in the recording's name and the parameters document.
+    reference : Trajectory
+        The exact solution, sampled.
+    reference_events : sequence of EventLike
+        Its exact events (``solution.events``).
+    planned : sequence of EngineRun
+        Every run that `add` will be given, each once (the blueprint names them all).
+
+    Raises
+    ------
+    ValueError
+        If ``path`` exists, ``reference`` is not an ok run with samples, or a run is
+        planned twice.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        scenario_name: str,
+        reference: Trajectory,
+        reference_events: Sequence[EventLike],
+        planned: Sequence[EngineRun],
+    ) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise ValueError(
+                f"path must not exist (recordings are never overwritten), got {self.path}"
+            )
+        if not reference.ok or len(reference) < 2:
+            raise ValueError(
+                f"reference must be an ok trajectory with >= 2 samples, got status "
+                f"{reference.status!r} with {len(reference)} samples"
+            )
+        if len(set(planned)) != len(planned):
+            raise ValueError(f"planned must name each run once, got {list(planned)}")
+        self.name, self.reference, self.reference_events = (
+            scenario_name,
+            reference,
+            reference_events,
+        )
+        self.labels = {run: entity_root(run) for run in planned}
+        self.headline = set(headline(planned))
+        variants = list(dict.fromkeys(run.variant for run in planned))
+        self.colors = _colors(planned, variants, self.headline)
+        pages = [("reference and headline runs", [self.labels[r] for r in headline(planned)])]
+        pages += [
+            (variant, [self.labels[r] for r in planned if r.variant == variant])
+            for variant in variants
+        ]
+        self.blueprint = blueprint(
+            REFERENCE, pages, float(reference.t[-1]), scene_bounds(reference)
+        )
+        self.tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex}.partial")
+        self.rec = rr.RecordingStream("stickslip", recording_id=uuid.uuid4())
+
+    def __enter__(self) -> Recording:
+        rec, ref = self.rec, self.reference
+        rec.save(self.tmp, default_blueprint=self.blueprint)
+        rec.send_recording_name(self.name)
+        _log_scenario(rec, self.name, ref)
+        _log_source(rec, REFERENCE, REFERENCE_TITLE, ref, _REF_COLOR, HEADLINE_POINTS)
+        _series(rec, f"{REFERENCE}/x_b", ref.t, ref.x_b / ref.scenario.x_s, "plate x_b",
+                _PLATE_COLOR, HEADLINE_POINTS)  # fmt: skip
+        _series(rec, f"{REFERENCE}/err_x", ref.t[[0, -1]], np.zeros(2), REFERENCE_TITLE,
+                _REF_COLOR, HEADLINE_POINTS)  # fmt: skip
+        _log_scene(rec, REFERENCE, ref, _REF_COLOR, HEADLINE_FRAMES, with_surroundings=True)
+        _log_events(rec, REFERENCE, REFERENCE_TITLE, ref, self.reference_events, None)
+        return self
+
+    def add(self, run: EngineRun, traj: Trajectory) -> None:
+        """Log one planned run's trajectory (a failed one as a line in its log)."""
+        label, color = self.labels[run], self.colors[run]
+        shown = run in self.headline
+        if not traj.ok or len(traj) < 2:
+            _text(self.rec, f"{label}/log", [float(self.reference.t[0])],
+                  [f"{run.title}: run failed: {traj.message}"], "ERROR")  # fmt: skip
+            return
+        points = HEADLINE_POINTS if shown else OTHER_POINTS
+        _log_source(self.rec, label, run.title, traj, color, points)
+        _log_error(self.rec, label, run.title, traj, self.reference, color, points)
+        _log_scene(self.rec, label, traj, color, HEADLINE_FRAMES if shown else OTHER_FRAMES)
+        events = extract_events(traj)
+        _log_events(
+            self.rec, label, run.title, traj, events, self.reference_events, every_line=shown
+        )
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        try:
+            self.rec.flush()
+            self.rec.disconnect()
+            if exc_type is None:
+                os.replace(self.tmp, self.path)
+        finally:
+            self.tmp.unlink(missing_ok=True)
 
 
 def write_recording(
@@ -108,86 +236,36 @@ def write_recording(
     reference_events: Sequence[EventLike],
     runs: Sequence[Trajectory],
 ) -> Path:
-    """Write the recording of one scenario to ``path`` (a new ``.rrd`` file).
+    """Write the recording of ``runs`` of one scenario to ``path`` (a new ``.rrd`` file).
 
-    Parameters
-    ----------
-    path : str or Path
-        Where to write; must not exist (the file appears whole, via a temporary file in
-        the same folder, or not at all).
-    scenario_name : str
-        Shown in the recording's name and the parameters document.
-    reference : Trajectory
-        The exact solution, sampled.
-    reference_events : sequence of EventLike
-        Its exact events (``solution.events``).
-    runs : sequence of Trajectory
-        Engine runs of the same scenario; failed ones appear as a line in their log.
-
-    Returns
-    -------
-    Path
-        ``path``.
-
-    Raises
-    ------
-    ValueError
-        If ``path`` exists, or ``reference`` is not an ok run with samples.
+    The runs are named by their provenance (`EngineRun.of`); see `Recording` for the
+    parameters and errors.
     """
-    path = Path(path)
-    if path.exists():
-        raise ValueError(f"path must not exist (recordings are never overwritten), got {path}")
-    if not reference.ok or len(reference) < 2:
-        raise ValueError(
-            f"reference must be an ok trajectory with >= 2 samples, got status "
-            f"{reference.status!r} with {len(reference)} samples"
-        )
-    labels = _unique([source_label(r) for r in runs])
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.partial")
-    rec = rr.RecordingStream("stickslip", recording_id=uuid.uuid4())
-    try:
-        rec.save(tmp, default_blueprint=_blueprint(labels))
-        rec.send_recording_name(scenario_name)
-        _log_scenario(rec, scenario_name, reference)
-        _log_source(rec, REFERENCE, reference, _REF_COLOR)
-        _log_events(rec, REFERENCE, reference, reference_events, None)
-        for i, (label, run) in enumerate(zip(labels, runs, strict=True)):
-            color = _PALETTE[i % len(_PALETTE)]
-            if not run.ok or len(run) < 2:
-                _text(
-                    rec,
-                    f"{label}/log",
-                    [float(reference.t[0])],
-                    [f"run failed: {run.message}"],
-                    "ERROR",
-                )
-                continue
-            _log_source(rec, label, run, color)
-            _log_error(rec, label, run, reference, color)
-            _log_events(rec, label, run, extract_events(run), reference_events)
-        rec.flush()
-        rec.disconnect()
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    planned = [EngineRun.of(traj.run) for traj in runs]
+    with Recording(path, scenario_name, reference, reference_events, planned) as recording:
+        for run, traj in zip(planned, runs, strict=True):
+            recording.add(run, traj)
+    return Path(path)
 
 
 # --- pieces -------------------------------------------------------------------------------
 
 
-def _unique(labels: list[str]) -> list[str]:
-    seen: dict[str, int] = {REFERENCE: 1}
-    out = []
-    for label in labels:
-        n = seen.get(label, 0)
-        seen[label] = n + 1
-        out.append(label if n == 0 else f"{label}_{n + 1}")
-    return out
+def _colors(
+    planned: Sequence[EngineRun], variants: Sequence[str], headline: set[EngineRun]
+) -> dict[EngineRun, tuple[int, int, int]]:
+    """One colour per run: each variant's headline run its own palette colour (distinct on
+    the first page), the variant's other runs the colours after it (distinct on its tab)."""
+    colors = {}
+    for v, variant in enumerate(variants):
+        mine = sorted((r for r in planned if r.variant == variant), key=lambda r: r not in headline)
+        for k, run in enumerate(mine):
+            colors[run] = _PALETTE[(v + k) % len(_PALETTE)]
+    return colors
 
 
 def envelope(
-    t: NDArray[np.float64], values: NDArray[np.float64], max_points: int = MAX_CURVE_POINTS
+    t: NDArray[np.float64], values: NDArray[np.float64], max_points: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """At most ``max_points`` samples of a series, its min-max envelope: the first and the
     last sample, and the series cut into ``(max_points - 2) // 2`` runs of consecutive
@@ -220,14 +298,17 @@ def _series(
     values: NDArray[np.float64],
     name: str,
     color: tuple[int, int, int],
+    points: int,
     *,
     minmax: bool = False,
 ) -> None:
+    width = 1.5 if color == _REF_COLOR else 2.5  # the reference on top, the runs a halo
     style = rr.SeriesLines(
-        colors=[color], names=[name], widths=[1.5], aggregation_policy="MinMax" if minmax else None
-    )
+        colors=[color], names=[name], widths=[width],
+        aggregation_policy="MinMax" if minmax else None,
+    )  # fmt: skip
     rec.log(entity, style, static=True)
-    t, values = envelope(t, values)
+    t, values = envelope(t, values, points)
     rec.send_columns(
         entity,
         indexes=[rr.TimeColumn(TIMELINE, duration=t)],
@@ -269,33 +350,37 @@ def _log_scenario(rec: rr.RecordingStream, name: str, reference: Trajectory) -> 
 
 
 def _log_source(
-    rec: rr.RecordingStream, label: str, traj: Trajectory, color: tuple[int, int, int]
+    rec: rr.RecordingStream,
+    label: str,
+    title: str,
+    traj: Trajectory,
+    color: tuple[int, int, int],
+    points: int,
 ) -> None:
     s = traj.scenario
     scaled = {
         "x": traj.x / s.x_s,
-        "x_b": traj.x_b / s.x_s,
-        "x_rel": traj.x_rel / s.x_s,
         "v_rel": traj.v_rel / (s.x_s * s.omega_n),
         "friction": traj.friction / s.F_s,
     }
-    for key, name, minmax in _SERIES:
-        _series(rec, f"{label}/{key}", traj.t, scaled[key], name, color, minmax=minmax)
+    for key, minmax in _SERIES:
+        _series(rec, f"{label}/{key}", traj.t, scaled[key], title, color, points, minmax=minmax)
     _log_phases(rec, label, traj)
-    _log_scene(rec, label, traj, color)
 
 
 def _log_error(
     rec: rr.RecordingStream,
     label: str,
+    title: str,
     run: Trajectory,
     reference: Trajectory,
     color: tuple[int, int, int],
+    points: int,
 ) -> None:
     inside = (run.t >= reference.t[0]) & (run.t <= reference.t[-1])
     t = run.t[inside]
     err = (run.x[inside] - np.interp(t, reference.t, reference.x)) / run.scenario.x_s
-    _series(rec, f"{label}/err_x", t, err, "x - x_ref [x_s]", color, minmax=True)
+    _series(rec, f"{label}/err_x", t, err, title, color, points, minmax=True)
 
 
 def _log_phases(rec: rr.RecordingStream, label: str, traj: Trajectory) -> None:
@@ -320,11 +405,16 @@ def _log_phases(rec: rr.RecordingStream, label: str, traj: Trajectory) -> None:
 def _log_events(
     rec: rr.RecordingStream,
     label: str,
+    title: str,
     traj: Trajectory,
     events: Sequence[EventLike],
     reference_events: Sequence[EventLike] | None,
+    *,
+    every_line: bool = True,
 ) -> None:
-    """Event markers on x, and one log line per event (matched / spurious / missed for runs)."""
+    """Event markers on x, and log lines: one per event of the reference; for a run, one
+    per matched, spurious or missed event -- or, without ``every_line``, one line at the
+    start that counts them."""
     s = traj.scenario
     for kind, (marker, color) in _EVENT_STYLE.items():
         times = np.array([e.t for e in events if e.kind == kind])
@@ -342,22 +432,23 @@ def _log_events(
             )
     lines: list[tuple[float, str, str]] = []
     if reference_events is None:
-        lines = [(e.t, f"{e.kind} at t = {e.t:.6g} s", "INFO") for e in events]
+        lines = [(e.t, f"{title}: {e.kind} at {e.t:.6g} s", "INFO") for e in events]
     else:
         t0, t1 = traj.t[0], traj.t[-1]
         ref = [e for e in reference_events if t0 <= e.t <= t1]
         m = match_events(ref, events, max_distance=default_match_window(s))
         lines = [
-            (
-                b.t,
-                f"{b.kind} at t = {b.t:.6g} s, {(b.t - a.t) / s.period_n:+.3g} T_n "
-                "from the reference",
-                "INFO",
-            )
+            (b.t, f"{title}: {b.kind} at {b.t:.6g} s ({(b.t - a.t) / s.period_n:+.2g} T_n)", "INFO")
             for a, b in m.pairs
         ]
-        lines += [(e.t, f"spurious {e.kind} at t = {e.t:.6g} s", "WARN") for e in m.spurious]
-        lines += [(e.t, f"missed {e.kind} (reference t = {e.t:.6g} s)", "WARN") for e in m.missed]
+        lines += [(e.t, f"{title}: spurious {e.kind} at {e.t:.6g} s", "WARN") for e in m.spurious]
+        lines += [
+            (e.t, f"{title}: missed {e.kind} (reference at {e.t:.6g} s)", "WARN") for e in m.missed
+        ]
+        if not every_line:
+            level = "WARN" if m.missed or m.spurious else "INFO"
+            counts = f"{len(m.pairs)} events matched, {len(m.missed)} missed, {len(m.spurious)}"
+            lines = [(float(t0), f"{title}: {counts} spurious", level)]
     if lines:
         lines.sort(key=lambda x: x[0])
         rec.send_columns(
@@ -367,40 +458,88 @@ def _log_events(
         )
 
 
+def scene_bounds(reference: Trajectory) -> tuple[float, float]:
+    """The x range [x_s] the scene shows: from the wall to the block's farthest excursion,
+    with a block's width of margin (the plate runs past both ends)."""
+    reach = float(np.max(np.abs(reference.x)) / reference.scenario.x_s)
+    return _wall(reach) - 1.0, reach + 1.5
+
+
+def _wall(reach: float) -> float:
+    """Where the spring's fixed end is drawn: 3 x_s left of the block's farthest reach."""
+    return -(reach + 3.0)
+
+
 def _log_scene(
-    rec: rr.RecordingStream, label: str, traj: Trajectory, color: tuple[int, int, int]
+    rec: rr.RecordingStream,
+    label: str,
+    traj: Trajectory,
+    color: tuple[int, int, int],
+    frames: int,
+    *,
+    with_surroundings: bool = False,
 ) -> None:
-    """Plate, block, spring and wall in x_s units; the spring's fixed end at x = -L."""
+    """The block in x_s units -- for the reference an outline, with the plate, the wall
+    and the spring (its fixed end at x = -L) around it; for a run a ghost box."""
     s = traj.scenario
-    idx = np.unique(np.linspace(0, len(traj) - 1, min(MAX_FRAMES, len(traj))).astype(int))
+    idx = np.unique(np.linspace(0, len(traj) - 1, min(frames, len(traj))).astype(int))
     t = traj.t[idx]
     x, x_b = traj.x[idx] / s.x_s, traj.x_b[idx] / s.x_s
-    reach = float(np.max(np.abs(traj.x)) / s.x_s)
-    anchor = -(reach + 3.0)  # the wall, left of the block's farthest excursion
-    half = 0.5  # the block is one x_s wide
-    plate_half = s.alpha + reach + 4.0
     time = [rr.TimeColumn(TIMELINE, duration=t)]
     base = f"{label}/scene"
+    half = 0.5  # the block is one x_s wide
+    if not with_surroundings:
+        rec.log(
+            f"{base}/block",
+            rr.Boxes2D(half_sizes=[[half, half]], colors=[(*color, 170)], draw_order=10.0),
+            static=True,
+        )
+        rec.send_columns(
+            f"{base}/block",
+            indexes=time,
+            columns=rr.Boxes2D.columns(centers=np.c_[x, np.full_like(x, half)]),
+        )
+        return
+    reach = float(np.max(np.abs(traj.x)) / s.x_s)
+    anchor = _wall(reach)
+    plate_half = s.alpha + reach + 4.0  # its ends never come into view
     rec.log(
         f"{base}/wall",
-        rr.LineStrips2D([[[anchor, -0.2], [anchor, 2.2]]], colors=[_REF_COLOR], radii=[0.08]),
+        rr.LineStrips2D([[[anchor, -0.2], [anchor, 2.2]]], colors=[color], radii=[0.08]),
         static=True,
     )
     rec.log(
         f"{base}/plate",
-        rr.Boxes2D(half_sizes=[[plate_half, 0.25]], colors=[(120, 120, 120)]),
+        rr.Boxes2D(half_sizes=[[plate_half, 0.25]], centers=[[0.0, -0.25]], colors=[_PLATE_COLOR]),
         static=True,
     )
+    marks = np.arange(-np.floor(plate_half), np.floor(plate_half) + 1.0)  # one per x_s
+    rec.log(
+        f"{base}/plate/marks",
+        rr.LineStrips2D([[[m, -0.5], [m, 0.0]] for m in marks], colors=[(90, 90, 90)],
+                        radii=[0.03], draw_order=5.0),
+        static=True,
+    )  # fmt: skip
     rec.send_columns(
         f"{base}/plate",
         indexes=time,
-        columns=rr.Boxes2D.columns(centers=np.c_[x_b, np.full_like(x_b, -0.25)]),
+        columns=rr.Transform3D.columns(translation=np.c_[x_b, np.zeros((len(t), 2))]),
     )
-    rec.log(f"{base}/block", rr.Boxes2D(half_sizes=[[half, half]], colors=[color]), static=True)
+    outer = half + 0.12  # a frame around the runs' ghost blocks, which lie inside it
+    corners = np.array([[-outer, -0.12], [outer, -0.12], [outer, 2 * outer - 0.12],
+                        [-outer, 2 * outer - 0.12]])  # fmt: skip
+    outline = np.concatenate([corners, corners[:1]])  # closed
+    rec.log(
+        f"{base}/block",
+        rr.LineStrips2D.from_fields(colors=[color], radii=[0.05], draw_order=20.0),
+        static=True,
+    )
     rec.send_columns(
         f"{base}/block",
         indexes=time,
-        columns=rr.Boxes2D.columns(centers=np.c_[x, np.full_like(x, half)]),
+        columns=rr.LineStrips2D.columns(
+            strips=list(outline[None, :, :] + np.c_[x, np.zeros_like(x)][:, None, :])
+        ).partition(np.ones(len(t), dtype=int)),
     )
     u = np.linspace(0.0, 1.0, SPRING_POINTS)
     zig = np.where((np.arange(SPRING_POINTS) % 2 == 1) & (u > 0.1) & (u < 0.9), 0.25, -0.25)
@@ -409,52 +548,11 @@ def _log_scene(
     xs = anchor + np.outer(ends - anchor, u)
     ys = half + np.broadcast_to(zig, xs.shape)
     strips = np.stack([xs, ys], axis=-1)
-    rec.log(f"{base}/spring", rr.LineStrips2D([], colors=[_REF_COLOR], radii=[0.04]), static=True)
+    rec.log(
+        f"{base}/spring", rr.LineStrips2D.from_fields(colors=[color], radii=[0.04]), static=True
+    )
     rec.send_columns(
         f"{base}/spring",
         indexes=time,
         columns=rr.LineStrips2D.columns(strips=list(strips)).partition(np.ones(len(t), dtype=int)),
     )
-
-
-def _blueprint(labels: Sequence[str]) -> rrb.Blueprint:
-    """One column per source: plots with the reference overlaid, lanes, scene, log."""
-    columns = [_column(REFERENCE, overlay=False)]
-    columns += [_column(label, overlay=True) for label in labels]
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(*columns),
-            rrb.TextDocumentView(origin="/scenario", name="scenario"),
-            row_shares=[6, 1],
-        ),
-        collapse_panels=True,
-    )
-
-
-def _column(label: str, *, overlay: bool) -> rrb.Vertical:
-    ref = [f"/{REFERENCE}/x", f"/{REFERENCE}/events/**"] if overlay else []
-    views: list[rrb.View] = [
-        rrb.TimeSeriesView(
-            name=f"{label}: x [x_s]", contents=[f"/{label}/x", f"/{label}/events/**", *ref]
-        ),
-        rrb.TimeSeriesView(
-            name="x_b, x - x_b [x_s]", contents=[f"/{label}/x_b", f"/{label}/x_rel"]
-        ),
-        rrb.TimeSeriesView(
-            name="v - v_b [x_s omega]",
-            contents=[f"/{label}/v_rel"] + ([f"/{REFERENCE}/v_rel"] if overlay else []),
-        ),
-        rrb.TimeSeriesView(
-            name="friction [F_s]",
-            contents=[f"/{label}/friction"] + ([f"/{REFERENCE}/friction"] if overlay else []),
-        ),
-    ]
-    if overlay:
-        views.append(rrb.TimeSeriesView(name="x - x_ref [x_s]", contents=[f"/{label}/err_x"]))
-    lanes = [f"/{label}/phase"] + ([f"/{REFERENCE}/phase"] if overlay else [])
-    views += [
-        rrb.StateTimelineView(name="stick / slide", contents=lanes),
-        rrb.Spatial2DView(name="scene", origin=f"/{label}/scene"),
-        rrb.TextLogView(name="events", origin=f"/{label}/log"),
-    ]
-    return rrb.Vertical(*views, name=label)

@@ -28,7 +28,7 @@ from ..engine_runs import EngineRun, expand, installed_engines
 from ..files import atomic_write, prepare_outputs
 from ..metrics import summarize
 from . import report
-from .recording import write_recording
+from .recording import Recording
 from .suite_file import Suite, SuiteScenario
 
 __all__ = [
@@ -137,8 +137,9 @@ def run_suite(
 ) -> SuiteRun:
     """Run ``suite`` and write ``results.parquet``, one ``.rrd`` per scenario, ``report.html``.
 
-    Every run is a row of ``results.parquet``; the recording and the overlay figures of a
-    scenario hold its runs at the finest dt (the coarser ones are the error-vs-dt points).
+    Every run is a row of ``results.parquet`` and a source of its scenario's recording
+    (written as the runs come); the overlay figures of a scenario hold its runs at the
+    finest dt (the coarser ones are the error-vs-dt points).
 
     Parameters
     ----------
@@ -177,17 +178,19 @@ def run_suite(
         start = time.perf_counter()
         sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
         base = _scenario_columns(suite, spec, time.perf_counter() - start)
-        runs = []  # the finest-dt runs: the coarser ones only add points to error vs dt
-        for job in jobs:
-            progress.running(f"{spec.name}: {job.label}")
-            run, row = _run_job(spec, sol, job)
-            if job.dt == spec.dts[0]:
-                runs.append(run)
-            table.append({**base, **row})
-            progress.finished(table.rows[-1])
-        progress.running(f"{spec.name}: recording")
         reference = sol.sample(time_grid(spec))
-        write_recording(outputs.recordings[spec.name], spec.name, reference, sol.events, runs)
+        path = outputs.recordings[spec.name]
+        runs = []  # the finest-dt runs: the coarser ones only add points to error vs dt
+        with Recording(path, spec.name, reference, sol.events, jobs) as recording:
+            for job in jobs:
+                progress.running(f"{spec.name}: {job.label}")
+                run, row = _run_job(spec, sol, job)
+                recording.add(job, run)
+                if job.dt == spec.dts[0]:
+                    runs.append(run)
+                table.append({**base, **row})
+                progress.finished(table.rows[-1])
+            progress.running(f"{spec.name}: recording")
         figures[spec.name] = report.scenario_figures(spec, sol, runs)
     progress.running("report")
     results = table.frame()
