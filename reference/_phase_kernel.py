@@ -220,7 +220,7 @@ def run_phases(alpha, Om, eta, tau_end, kind, tau_s, xi_s, v_s, lam, from_rest, 
         )
         if status != 0:
             return status, n
-        if tau_e == math.inf:
+        if tau_e >= tau_end:  # beyond the horizon (inf), or exactly on it: not inside it
             return REACHED_END, n
         from_rest = kind == STICK or k != STICK
         kind, tau_s, xi_s, v_s, lam = k, tau_e, xi, v, lm

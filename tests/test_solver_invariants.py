@@ -166,6 +166,16 @@ def test_invariants_hold_for_generated_runs(
 # --- hard cases, by name ----------------------------------------------------------------
 
 
+def test_transition_exactly_at_the_horizon_is_not_an_event() -> None:
+    """A slide that ends exactly at t_end (alpha = 0, eta = 1, released at rest from 2 x_s:
+    it stops at x = 0 after half a natural period, tau = pi) ends the run; its stop lies on
+    the horizon, not inside it, so no event and no zero-length last phase."""
+    s = Scenario.from_dimensionless(alpha=0.0, Omega=0.1, eta=1.0)
+    sol = solve(s, s.period_n / 2, x0=2 * s.x_s)
+    assert len(sol.events) == 0 and sol.n_phases == 1
+    check_all(sol)
+
+
 @pytest.mark.parametrize("Omega", [0.01, 0.1, 0.5, 2.0])
 def test_eta_one(Omega: float) -> None:
     """eta = 1: the relative acceleration vanishes at breakaway, v_rel grows like tau^2.
