@@ -11,6 +11,7 @@ import pyarrow as pa
 import pytest
 from blueprint_reading import Blueprint
 from rerun.chunk import RrdReader
+from rerun.components import MarkerShape
 from viewer import is_blank, screenshot
 
 import engines
@@ -19,7 +20,6 @@ from compare.events import extract_events
 from compare.suite.recording import (
     HEADLINE_FRAMES,
     HEADLINE_POINTS,
-    OTHER_FRAMES,
     OTHER_POINTS,
     REFERENCE,
     REFERENCE_TITLE,
@@ -144,9 +144,10 @@ def test_phases_events_and_log(scene) -> None:
     codes = reference.phase[np.r_[0, np.flatnonzero(np.diff(reference.phase)) + 1]]
     assert len(states) == len(events) + 1  # one lane entry per phase
     assert [s[0] for s in states] == [PHASE_NAMES[int(c)] for c in codes]
-    for kind in ("slip", "stick", "reversal"):
-        t, _ = _temporal(data[f"/{REFERENCE}/events/{kind}"], "Scalars:scalars")
-        np.testing.assert_allclose(t, [e.t for e in events if e.kind == kind], atol=TIME_TOL)
+    t, markers = _temporal(data[f"/{REFERENCE}/events"], "SeriesPoints:markers")
+    np.testing.assert_allclose(t, [e.t for e in events], atol=TIME_TOL)
+    shape = {"slip": MarkerShape.Up, "stick": MarkerShape.Circle, "reversal": MarkerShape.Diamond}
+    assert [m[0] for m in markers] == [shape[e.kind].value for e in events]
     _, lines = _temporal(data[f"/{label}/log"], "TextLog:text")
     assert len(lines) >= len(extract_events(run))
     assert all(line[0].startswith(HEADLINE.title + ": ") for line in lines)
@@ -160,8 +161,8 @@ def test_phases_events_and_log(scene) -> None:
 
 def test_scene_frames_and_ghosts(scene) -> None:
     """The reference's scene: HEADLINE_FRAMES frames of its block outline, spring and plate
-    (moved by a transform); each run's ghost block at its budget of frames."""
-    path, reference, (headline, other, _) = scene
+    (moved by a transform); the headline run's ghost block as many; no scene for others."""
+    path, reference, (headline, _, _) = scene
     data = _columns(path)
     s = SCENARIO
     f32 = 1e-6  # scene positions are float32 (rerun's Vec2D, Translation3D): ~1e-7 of ~4 x_s
@@ -174,11 +175,12 @@ def test_scene_frames_and_ghosts(scene) -> None:
     t, moves = _temporal(data[f"/{REFERENCE}/scene/plate"], "Transform3D:translation")
     np.testing.assert_allclose([m[0][0] for m in moves], reference.x_b[k] / s.x_s, rtol=0, atol=f32)
     assert len(_temporal(data[f"/{REFERENCE}/scene/spring"], "LineStrips2D:strips")[0]) == len(k)
-    for run, traj, budget in ((HEADLINE, headline, HEADLINE_FRAMES),
-                              (OTHER, other, OTHER_FRAMES)):  # fmt: skip
-        t, centers = _temporal(data[f"/{entity_root(run)}/scene/block"], "Boxes2D:centers")
-        j = np.unique(np.linspace(0, len(traj) - 1, min(budget, len(traj))).astype(int))
-        np.testing.assert_allclose([c[0][0] for c in centers], traj.x[j] / s.x_s, rtol=0, atol=f32)
+    t, centers = _temporal(data[f"/{entity_root(HEADLINE)}/scene/block"], "Boxes2D:centers")
+    j = np.unique(
+        np.linspace(0, len(headline) - 1, min(HEADLINE_FRAMES, len(headline))).astype(int)
+    )
+    np.testing.assert_allclose([c[0][0] for c in centers], headline.x[j] / s.x_s, rtol=0, atol=f32)
+    assert not any(e.startswith(f"/{entity_root(OTHER)}/scene") for e in data)
 
 
 def test_blueprint_opens_readable(scene) -> None:

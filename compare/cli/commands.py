@@ -344,17 +344,18 @@ def view_command(
     ] = 9090,
     grpc_port: Annotated[
         int,
-        typer.Option("--grpc-port", help="Port the web viewer streams from.", min=1, max=65535),
+        typer.Option(
+            "--grpc-port", help="Port the viewer's server streams from.", min=1, max=65535
+        ),
     ] = 9876,
 ) -> None:
     """Open a recording in the rerun viewer: a native window, or with --web the web viewer
     served on 127.0.0.1 (forward both ports to view it from another machine)."""
     if not recording.is_file():
         _fail(f"recording {recording} does not exist")
-    args: list[str] = []
+    args = ["--bind", "127.0.0.1", "--port", str(grpc_port)]  # its server: this host only
     if web:
-        args = ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
-                "--port", str(grpc_port)]  # fmt: skip
+        args += ["--web-viewer", "--web-viewer-port", str(web_port)]
         url = (
             f"http://localhost:{web_port}/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A{grpc_port}%2Fproxy"
         )

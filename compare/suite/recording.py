@@ -10,7 +10,7 @@ the paper's units: positions in x_s, velocities in x_s omega, forces in F_s. Per
     /<source>/err_x                                x - x_ref (the reference: its zero line)
     /<source>/v_rel, /friction                     relative velocity, friction
     /<source>/phase                                stick / slide+ / slide- (StateChange)
-    /<source>/events/slip, /stick, /reversal       event markers on x (SeriesPoints)
+    /<source>/events                               event markers on x (SeriesPoints)
     /<source>/log                                  one line per event (TextLog)
     /reference/scene/plate, /wall, /spring, /block the 2D animation; a run's
     /<source>/scene/block                          block is a ghost over it
@@ -20,10 +20,13 @@ Each series is named for people in its legend (`EngineRun.title`, ``reference (e
 How much of each series is kept is set by what a screen shows: a series longer than its
 budget keeps, in each of budget / 2 consecutive stretches of samples, its smallest and its
 largest sample (`envelope`), so every excursion's extreme stays at its own time. The
-reference and each engine's headline run get `HEADLINE_POINTS` (a wide screen's pixels,
-twice over) and `HEADLINE_FRAMES` scene frames; every other run `OTHER_POINTS` and
-`OTHER_FRAMES`. Phases and events always come from every sample. The default blueprint is
-`compare.suite.viewer_layout`'s.
+reference and each engine's headline run get `HEADLINE_POINTS` (a wide screen's pixel columns,
+twice over), `HEADLINE_FRAMES` scene frames and a log line per event; every other run
+`OTHER_POINTS`, no scene and one log line counting its events. Phases and events always
+come from every sample. Every entity costs the file ~1.7 kB a chunk besides its data, so
+a run has few: one per series, one for its events (each marker its kind's shape and
+colour), one for its lanes (their colours are the blueprint's), one for its log. The
+default blueprint is `compare.suite.viewer_layout`'s.
 
 `Recording` writes one as the runs come (a suite keeps no run in memory for it);
 `write_recording` writes one from runs at hand.
@@ -52,7 +55,6 @@ from .viewer_layout import blueprint
 __all__ = [
     "HEADLINE_FRAMES",
     "HEADLINE_POINTS",
-    "OTHER_FRAMES",
     "OTHER_POINTS",
     "REFERENCE",
     "TIMELINE",
@@ -75,8 +77,6 @@ OTHER_POINTS = 200
 #: Scene frames of the reference and the headline runs: 4 per natural period of the
 #: stick-slip cases (T_b = 2 T_n, 2 periods), about one per slip of the wiper.
 HEADLINE_FRAMES = 500
-#: Scene frames of every other run's ghost block.
-OTHER_FRAMES = 50
 #: Points of the drawn spring's zigzag.
 SPRING_POINTS = 24
 #: The name of the reference in every legend.
@@ -95,7 +95,6 @@ _PALETTE = [
     (23, 190, 207),
     (188, 189, 34),
 ]
-_PHASE_COLORS = {"stick": 0x2E7D32FF, "slide+": 0x1565C0FF, "slide-": 0xC62828FF}
 _EVENT_STYLE = {
     "slip": (MarkerShape.Up, (214, 39, 40)),
     "stick": (MarkerShape.Circle, (46, 125, 50)),
@@ -163,16 +162,15 @@ class Recording:
             )
         if len(set(planned)) != len(planned):
             raise ValueError(f"planned must name each run once, got {list(planned)}")
-        self.name, self.reference, self.reference_events = (
-            scenario_name,
-            reference,
-            reference_events,
-        )
+        self.name = scenario_name
+        self.reference = reference
+        self.reference_events = reference_events
         self.labels = {run: entity_root(run) for run in planned}
-        self.headline = set(headline(planned))
+        first = headline(planned)
+        self.headline = set(first)
         variants = list(dict.fromkeys(run.variant for run in planned))
         self.colors = _colors(planned, variants, self.headline)
-        pages = [("reference and headline runs", [self.labels[r] for r in headline(planned)])]
+        pages = [("reference and headline runs", [self.labels[r] for r in first])]
         pages += [
             (variant, [self.labels[r] for r in planned if r.variant == variant])
             for variant in variants
@@ -208,7 +206,8 @@ class Recording:
         points = HEADLINE_POINTS if shown else OTHER_POINTS
         _log_source(self.rec, label, run.title, traj, color, points)
         _log_error(self.rec, label, run.title, traj, self.reference, color, points)
-        _log_scene(self.rec, label, traj, color, HEADLINE_FRAMES if shown else OTHER_FRAMES)
+        if shown:
+            _log_scene(self.rec, label, traj, color, HEADLINE_FRAMES)
         events = extract_events(traj)
         _log_events(
             self.rec, label, run.title, traj, events, self.reference_events, every_line=shown
@@ -386,17 +385,8 @@ def _log_error(
 def _log_phases(rec: rr.RecordingStream, label: str, traj: Trajectory) -> None:
     seg = segment(traj)
     names = [PHASE_NAMES[int(c)] for c in seg.run_codes]
-    entity = f"{label}/phase"
-    rec.log(
-        entity,
-        rr.StateConfiguration(
-            values=list(_PHASE_COLORS),
-            colors=np.array(list(_PHASE_COLORS.values()), dtype=np.uint32),
-        ),
-        static=True,
-    )
     rec.send_columns(
-        entity,
+        f"{label}/phase",
         indexes=[rr.TimeColumn(TIMELINE, duration=traj.t[seg.starts])],
         columns=rr.StateChange.columns(state=names),
     )
@@ -412,24 +402,26 @@ def _log_events(
     *,
     every_line: bool = True,
 ) -> None:
-    """Event markers on x, and log lines: one per event of the reference; for a run, one
+    """Event markers on x (one entity, the marker and colour of each event's kind), and
+    log lines: one per event of the reference; for a run, one
     per matched, spurious or missed event -- or, without ``every_line``, one line at the
     start that counts them."""
     s = traj.scenario
-    for kind, (marker, color) in _EVENT_STYLE.items():
-        times = np.array([e.t for e in events if e.kind == kind])
-        entity = f"{label}/events/{kind}"
-        rec.log(
-            entity,
-            rr.SeriesPoints(colors=[color], markers=[marker], names=[kind], marker_sizes=[4.0]),
-            static=True,
+    if events:
+        times = np.array([e.t for e in events])
+        styles = [_EVENT_STYLE[e.kind] for e in events]
+        rec.send_columns(
+            f"{label}/events",
+            indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+            columns=[
+                *rr.Scalars.columns(scalars=np.interp(times, traj.t, traj.x) / s.x_s),
+                *rr.SeriesPoints.columns(
+                    markers=[m for m, _ in styles],
+                    colors=[c for _, c in styles],
+                    marker_sizes=np.full(len(events), 4.0),
+                ),
+            ],
         )
-        if len(times):
-            rec.send_columns(
-                entity,
-                indexes=[rr.TimeColumn(TIMELINE, duration=times)],
-                columns=rr.Scalars.columns(scalars=np.interp(times, traj.t, traj.x) / s.x_s),
-            )
     lines: list[tuple[float, str, str]] = []
     if reference_events is None:
         lines = [(e.t, f"{title}: {e.kind} at {e.t:.6g} s", "INFO") for e in events]

@@ -20,19 +20,30 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-__all__ = ["LANE_SHARE", "LEGEND_ROOM", "blueprint"]
+__all__ = ["EVENTS_LEGEND", "LEGEND_ROOM", "PHASE_COLORS", "blueprint", "row_shares"]
 
 #: The time axis shows (1 + LEGEND_ROOM) times the simulated time, so that the legend in
 #: the top-right corner covers no data: 0.35 leaves 26 % of a plot's width (~280 px of a
 #: 1100 px plot) for names like "mujoco-contact · switch · tuned · 1e-5 s".
 LEGEND_ROOM = 0.35
-#: Height of one stick / slide lane in the units of the row shares (x: 4.5, the other
-#: plots 2; ~62 px a unit on a 1080 px screen with 8 lanes): a lane and its label need
-#: ~34 px, so that the lanes of the reference and seven headline runs all show at once.
-LANE_SHARE = 0.55
+#: Row shares of the left column, in units of ~100 px of a 1080 px screen: what each view
+#: needs, title bar included (measured in the viewer: a legend entry takes ~28 px, a lane
+#: and its label ~40 px, a plot reads from ~90 px). A page of the reference and seven
+#: headline runs (8 lanes, 10 legend entries) thus shows every lane and entry. Beyond
+#: MAX_SHOWN sources (an engine's tab with all its runs) the lanes and the legend stop
+#: growing, so the plots keep their height; the view's maximise button shows them all.
+LANE_SHARE, LANES_BASE = 0.4, 0.45
+LEGEND_ENTRY_SHARE, X_PLOT_BASE, X_PLOT_MIN = 0.28, 0.5, 2.3
+PLOT_SHARE = 0.9
+MAX_SHOWN = 9
+#: The colours of the stick / slide lanes (the recording's phase states).
+PHASE_COLORS = {"stick": 0x2E7D32FF, "slide+": 0x1565C0FF, "slide-": 0xC62828FF}
+#: The legend's name for every source's event markers (one entry for them all).
+EVENTS_LEGEND = "events: ▲ slip · ● stick · ◆ reversal"
 
 
 def blueprint(
@@ -66,6 +77,15 @@ def blueprint(
     )
 
 
+def row_shares(sources: int) -> list[float]:
+    """The left column's row shares for a page of ``sources`` (the reference included):
+    x (its legend lists every source, the plate and the events), the error, the relative
+    velocity, the friction, and one stick / slide lane per source."""
+    shown = min(sources, MAX_SHOWN)
+    x_plot = max(X_PLOT_MIN, X_PLOT_BASE + LEGEND_ENTRY_SHARE * (shown + 2))
+    return [x_plot, PLOT_SHARE, PLOT_SHARE, PLOT_SHARE, LANES_BASE + LANE_SHARE * shown]
+
+
 def _page(
     name: str,
     sources: Sequence[str],
@@ -87,6 +107,7 @@ def _page(
             contents=contents,
             axis_x=axis,
             plot_legend=rrb.PlotLegend("RightTop", visible=legend),
+            defaults=[rr.SeriesPoints.from_fields(names=[EVENTS_LEGEND])],
         )
 
     plots = rrb.Vertical(
@@ -94,14 +115,23 @@ def _page(
             "x [x_s], with the plate's x_b",
             "x",
             f"/{reference}/x_b",
-            *(f"/{source}/events/**" for source in sources),
+            *(f"/{source}/events" for source in sources),
             legend=True,
         ),
         plot("x - x_ref [x_s]", "err_x"),
         plot("v - v_b [x_s omega]", "v_rel"),
         plot("friction [F_s]", "friction"),
-        rrb.StateTimelineView(name="stick / slide", contents=[f"/{s}/phase" for s in sources]),
-        row_shares=[4.5, 2, 2, 2, LANE_SHARE * len(sources) + 0.6],
+        rrb.StateTimelineView(
+            name="stick / slide",
+            contents=[f"/{s}/phase" for s in sources],
+            defaults=[
+                rr.StateConfiguration(
+                    values=list(PHASE_COLORS),
+                    colors=np.array(list(PHASE_COLORS.values()), dtype=np.uint32),
+                )
+            ],
+        ),
+        row_shares=row_shares(len(sources)),
     )
     side = rrb.Vertical(
         rrb.Spatial2DView(
