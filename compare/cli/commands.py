@@ -255,8 +255,8 @@ def _sweep_engines(
     `default_friction` (native, else the emulated switch)."""
     names = installed_engines(_engines(engines) or [])
     runs, skipped = expand(names, frictions=friction or "default", profiles=profile, dts=dt)
-    for name, mode in skipped:
-        err_console.print(f"note: {name} has no friction mode {mode!r}; skipped")
+    for name, absent in skipped:
+        err_console.print(f"note: {name} has no friction mode {absent!r}; skipped")
     if names and not runs:
         _fail(f"--friction: none of {friction} is a mode of {list(names)}")
     return tuple(runs)

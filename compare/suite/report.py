@@ -291,15 +291,15 @@ def error_vs_dt_figure(name: str, results: pd.DataFrame) -> Figure | None:
     for i, profile in enumerate(("tuned", "default")):
         ax = fig.add_subplot(1, 2, i + 1)
         of_profile = rows[rows["profile"] == profile]
-        for (variant, mode), grp in of_profile.groupby(["variant", "friction"]):
+        for (variant, friction), grp in of_profile.groupby(["variant", "friction"]):
             grp = grp.sort_values("dt")
             ax.loglog(
                 grp["dt"],
                 grp[ERROR_METRIC].astype(float) + 1e-16,
                 marker="o",
-                ls=styles.get(mode, "-"),
+                ls=styles.get(friction, "-"),
                 color=colors[variant],
-                label=f"{variant} {mode}",
+                label=f"{variant} {friction}",
             )
         ax.set(xlabel="dt [s]", ylabel=f"{ERROR_METRIC} [x_s]", title=f"profile {profile}")
         if ax.has_data():
