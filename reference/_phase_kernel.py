@@ -32,6 +32,9 @@ _MAX_STEPS = 200_000
 #: of the terms of u) or when the next certified step no longer moves tau: the time error
 #: is then ~1e-15 of the natural period at a simple root.
 _ROOT_TOL = 1e-15
+#: Below this certified step (in tau) a slide end also tries the beat bound of u (see
+#: `_slide_end`): it only helps where the steps crawl, and costs two more trig calls.
+_BEAT_STEP = 1e-3
 #: A stick whose required friction is this close to a bound (in units of F_s) starts on it.
 BOUND_TOL = 1e-12
 
@@ -125,6 +128,7 @@ def _slide_end(alpha, Om, eta, sf, tau_s, xi_s, v_s, from_rest, tau_limit):
     m2 = r + alpha * Om**3
     scale = r + alpha * Om + 1.0
     tol = _ROOT_TOL * scale
+    beat = abs(Om * Om - 1.0) * alpha * Om  # bound of u'' + u
     tau = tau_s
     if from_rest:
         # u'(tau_s) and u''(tau_s) of the new slide
@@ -154,6 +158,15 @@ def _slide_end(alpha, Om, eta, sf, tau_s, xi_s, v_s, from_rest, tau_limit):
             return tau, 0
         disc = math.sqrt(du * du + 2.0 * m2 * max(su, 0.0))
         step = (du + disc) / m2 if du >= 0.0 else 2.0 * su / (disc - du)
+        if step < _BEAT_STEP:
+            # Near Omega = 1 the two sinusoids of u nearly cancel and |u''| << M2, so the
+            # step above crawls (to one ulp a step, where u is below rounding). w = sigma u
+            # obeys w'' = -w + g, |g| <= beat (the frequency-Omega part times Omega^2 - 1),
+            # hence for 0 <= s <= pi w(s) >= (w + beat) cos s + w' sin s - beat, w >= 0
+            # while sliding: certified up to the first root of that bound.
+            big = max(su, 0.0) + beat
+            reach = math.atan2(du, big) + math.acos(beat / math.hypot(big, du))
+            step = max(step, min(reach, math.pi))
         if tau + step == tau:  # the next certified step is below one ulp of tau
             if du <= 0.0:
                 return tau, 0

@@ -166,6 +166,24 @@ def test_invariants_hold_for_generated_runs(
 # --- hard cases, by name ----------------------------------------------------------------
 
 
+def test_near_resonance_on_the_static_bound_with_eta_one() -> None:
+    """Omega = 1 + 2.3e-12, eta = 1, from relative rest exactly on the static bound: the
+    stick ends at tau = pi / Omega (eq. 12a), and in the slide after it the two sinusoids of
+    the relative velocity cancel to ~1e-12, below u's rounding: certified steps of M2 alone
+    crawled an ulp at a time and hit the step cap (a RuntimeError that hypothesis found).
+    The beat bound of u steps across. The block stays on the plate to within the beat:
+    |x - x_b - x_s| and |v - v_b| of order |Omega^2 - 1| alpha (4.6e-12), 1e-10 allowing
+    for rounding of x and x_b of size 1 (x_s units)."""
+    s = Scenario.from_dimensionless(alpha=1.0, Omega=1.0 + 2.3e-12, eta=1.0)
+    sol = solve(s, s.period_n, x0=s.x_s)
+    check_all(sol)
+    assert [e.kind for e in sol.events] == ["slip", "stick"]
+    assert sol.events[0].t == pytest.approx(math.pi / s.Omega / s.omega_n, rel=1e-14)
+    tr = sol.sample(np.linspace(0.0, s.period_n, 2001))
+    assert np.max(np.abs(tr.x_rel / s.x_s - 1.0)) < 1e-10
+    assert np.max(np.abs(tr.v_rel)) / (s.x_s * s.omega_n) < 1e-10
+
+
 def test_transition_exactly_at_the_horizon_is_not_an_event() -> None:
     """A slide that ends exactly at t_end (alpha = 0, eta = 1, released at rest from 2 x_s:
     it stops at x = 0 after half a natural period, tau = pi) ends the run; its stop lies on
