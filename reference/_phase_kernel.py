@@ -32,9 +32,14 @@ _MAX_STEPS = 200_000
 #: of the terms of u) or when the next certified step no longer moves tau: the time error
 #: is then ~1e-15 of the natural period at a simple root.
 _ROOT_TOL = 1e-15
-#: Below this certified step (in tau) a slide end also tries the beat bound of u (see
-#: `_slide_end`): it only helps where the steps crawl, and costs two more trig calls.
+#: Below this certified step (in tau) a slide end near Omega = 1 also tries the beat bound
+#: of u (see `_slide_end`): it only helps where the steps crawl.
 _BEAT_STEP = 1e-3
+#: The beat bound is tried only where it is this much below M2 (|Omega - 1| <~ 1e-6): there
+#: the M2 steps would grow by a factor of only 1 + sqrt(beat / M2) a step and need more than
+#: ~30,000 to cross a slide that starts from a 1e-12 departure; elsewhere they converge
+#: unaided, and the steps (so the event times, to the last bit) are the M2 ones.
+_BEAT_REGIME = 1e-6
 #: A stick whose required friction is this close to a bound (in units of F_s) starts on it.
 BOUND_TOL = 1e-12
 
@@ -158,7 +163,7 @@ def _slide_end(alpha, Om, eta, sf, tau_s, xi_s, v_s, from_rest, tau_limit):
             return tau, 0
         disc = math.sqrt(du * du + 2.0 * m2 * max(su, 0.0))
         step = (du + disc) / m2 if du >= 0.0 else 2.0 * su / (disc - du)
-        if step < _BEAT_STEP:
+        if step < _BEAT_STEP and beat < _BEAT_REGIME * m2:
             # Near Omega = 1 the two sinusoids of u nearly cancel and |u''| << M2, so the
             # step above crawls (to one ulp a step, where u is below rounding). w = sigma u
             # obeys w'' = -w + g, |g| <= beat (the frequency-Omega part times Omega^2 - 1),
