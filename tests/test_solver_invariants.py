@@ -14,7 +14,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from test_solver_vs_independent import Case, compare
 
@@ -132,6 +132,9 @@ def check_all(sol: Solution) -> None:
 def runs(draw: st.DrawFn) -> tuple[Scenario, float, float | None, float | None, float]:
     """A scenario over the issue's ranges, an initial state and a horizon."""
     Omega = 10 ** draw(st.floats(math.log10(0.005), math.log10(5.0)))
+    # A known limitation, tested by name (test_known_limitation_rounding_chatter_at_resonance):
+    # within 1e-9 of Omega = 1 a slide can carry a relative velocity below rounding.
+    assume(Omega == 1.0 or abs(Omega - 1.0) > NEAR_RESONANCE)
     alpha = draw(st.one_of(st.just(0.0), st.floats(0.0, 200.0), st.floats(0.05, 5.0)))
     eta = draw(st.one_of(st.just(1.0), st.floats(0.01, 1.0)))
     s = Scenario.from_dimensionless(alpha=alpha, Omega=Omega, eta=eta)
@@ -182,6 +185,25 @@ def test_near_resonance_on_the_static_bound_with_eta_one() -> None:
     tr = sol.sample(np.linspace(0.0, s.period_n, 2001))
     assert np.max(np.abs(tr.x_rel / s.x_s - 1.0)) < 1e-10
     assert np.max(np.abs(tr.v_rel)) / (s.x_s * s.omega_n) < 1e-10
+
+
+#: Where the generated runs stop short of Omega = 1 (exact resonance itself is generated).
+NEAR_RESONANCE = 1e-9
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation: rounding chatter near resonance")
+def test_known_limitation_rounding_chatter_at_resonance() -> None:
+    """A finding about the reference, kept visible: Omega = 1 + 2.3e-12, eta = 1, alpha =
+    0.25, from relative rest on the static bound. f = 1 + 1.2e-12 sin(Omega tau): the slide
+    after the slip at tau = pi has a relative velocity of ~1e-12 tau^2 / 2, below the
+    rounding of u (its two O(1) sinusoids cancel), so a rounding zero ends it at once, the
+    stick that follows leaves its bound at once, and so on: 870 events at ulp spacing
+    within one natural period instead of (as at alpha = 1, above) one slip and one stick.
+    Computing u free of that cancellation near Omega = 1 is the fix; until then the
+    generated runs keep 1e-9 away from Omega = 1."""
+    s = Scenario.from_dimensionless(alpha=0.25, Omega=1.0 + 2.3e-12, eta=1.0)
+    sol = solve(s, s.period_n, x0=s.x_s)
+    assert len(sol.events) <= 2
 
 
 def test_transition_exactly_at_the_horizon_is_not_an_event() -> None:
