@@ -128,6 +128,10 @@ def check_all(sol: Solution) -> None:
     assert np.all(np.isfinite(tr.x)) and np.all(np.isfinite(tr.v))
 
 
+#: Where the generated runs stop short of Omega = 1 (exact resonance itself is generated).
+NEAR_RESONANCE = 1e-9
+
+
 @st.composite
 def runs(draw: st.DrawFn) -> tuple[Scenario, float, float | None, float | None, float]:
     """A scenario over the issue's ranges, an initial state and a horizon."""
@@ -185,10 +189,6 @@ def test_near_resonance_on_the_static_bound_with_eta_one() -> None:
     tr = sol.sample(np.linspace(0.0, s.period_n, 2001))
     assert np.max(np.abs(tr.x_rel / s.x_s - 1.0)) < 1e-10
     assert np.max(np.abs(tr.v_rel)) / (s.x_s * s.omega_n) < 1e-10
-
-
-#: Where the generated runs stop short of Omega = 1 (exact resonance itself is generated).
-NEAR_RESONANCE = 1e-9
 
 
 @pytest.mark.xfail(strict=True, reason="known limitation: rounding chatter near resonance")
