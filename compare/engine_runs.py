@@ -74,32 +74,26 @@ class EngineRun:
         return "_".join(p for p in parts if p)
 
     def validate(self, scenario: Scenario) -> None:
-        """Check that the run can be made on ``scenario``.
+        """Check that the run can be made on ``scenario``: the variant is registered and
+        installed, and the engine's own check (`engines.Engine.run_spec`) accepts the
+        friction mode, the profile and dt (at most ``engine.max_dt(scenario)``).
 
         Raises
         ------
         InputError
-            The variant is not registered or not installed, the engine lacks the friction
-            mode, the profile is unknown, or dt is not in (0, ``engine.max_dt(scenario)``];
-            ``field`` names which.
+            ``field`` names the argument (the engine's messages begin with it).
         """
         installed_engines([self.variant])
-        modes = self.engine.capabilities.friction_modes
-        if self.friction not in modes:
-            raise InputError(
-                f"friction must be one of {list(modes)} for {self.variant}, got {self.friction!r}",
-                field="friction",
+        try:
+            self.engine.run_spec(
+                scenario,
+                t_end=scenario.period_n,
+                dt=self.dt,
+                friction=self.friction,
+                profile=self.profile,
             )
-        if self.profile not in PROFILES:
-            raise InputError(
-                f"profile must be one of {list(PROFILES)}, got {self.profile!r}", field="profile"
-            )
-        dt_max = self.engine.max_dt(scenario)
-        if not (math.isfinite(self.dt) and 0 < self.dt <= dt_max):
-            raise InputError(
-                f"dt must be in (0, {dt_max:.3g}] s for {self.variant}, got {self.dt!r}",
-                field="dt",
-            )
+        except ValueError as exc:
+            raise InputError(str(exc), field=str(exc).split(" ", 1)[0]) from None
 
     def simulate(
         self,

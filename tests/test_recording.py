@@ -88,7 +88,7 @@ def _static(batches: list[pa.RecordBatch], component: str) -> list:
 def _assert_envelope(t, values, t_all, all_values, budget) -> None:
     """``(t, values)`` is at most ``budget`` samples of the series, each at its own time,
     with its first and last sample and its global extremes."""
-    assert len(t) == min(budget, len(t_all)) or len(t) <= budget
+    assert len(t) <= budget
     idx = np.searchsorted(t_all, t - TIME_TOL)
     np.testing.assert_allclose(t, t_all[idx], rtol=0, atol=TIME_TOL)
     # Written as float64 after scaling by x_s (or F_s, x_s omega): back to rounding.

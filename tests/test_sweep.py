@@ -226,7 +226,7 @@ def test_output_holding_a_sweep_needs_resume(tmp_path):
         (("--eta", "1.5"), "--eta must be in [0, 1], got 1.5"),
         (("--states", "rest,upside-down"), "--states must name some of"),
         (("--engines", "no-such-engine"), "--engines: engine must be one of"),
-        (("--engines", "pymunk", "--dt", "0.01"), "--dt must be in (0, 0.000482] s for pymunk"),
+        (("--engines", "pymunk", "--dt", "0.01"), "--dt must be in (0, 0.000482] s (natural"),
         (("--engines", "pymunk", "--profile", "best"), "--profile must be one of"),
         (("--engines", "pymunk", "--friction", "sticky"), "--friction must be one of"),
         (("--alpha", "1:inf:2"), "--alpha bounds must be finite"),
