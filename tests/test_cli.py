@@ -197,6 +197,17 @@ def test_solve_does_not_overwrite(tmp_path: Path) -> None:
     assert (tmp_path / "reference.png").read_bytes() == b"mine"
 
 
+def test_help_keeps_the_units() -> None:
+    """Units in brackets are text, not markup: "[s]" and "[x_s]" stay in --help."""
+    for command, units in (("compare", ("Engine step [s]", "Initial position [x_s]")),
+                           ("sweep", ("Engine step [s]",))):  # fmt: skip
+        code, out, _ = invoke(command, "--help")
+        assert code == 0
+        flat = " ".join(out.split())
+        for unit in units:
+            assert unit in flat, (command, unit)
+
+
 def test_view_missing_recording(tmp_path: Path) -> None:
     code, _, stderr = invoke("view", str(tmp_path / "none.rrd"))
     assert_bad_input(code, stderr, "does not exist")

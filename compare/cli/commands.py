@@ -48,6 +48,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help texts are plain: "[s]" and "[x_s]" are units, not markup
 )
 bench_app = typer.Typer(help="Benchmarks of the reference and the engines.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
