@@ -45,6 +45,8 @@ __all__ = [
 
 #: The metric that ranks engines and is drawn against dt: max |x - x_ref| / x_s.
 ERROR_METRIC = "max_abs_err_xs"
+#: The default pass bound on ``ERROR_METRIC``: 1 % of x_s.
+DEFAULT_TOLERANCE = 1e-2
 #: Columns shown in the report's main table and the console summary (when present).
 KEY_COLUMNS = (
     "scenario",
@@ -389,6 +391,8 @@ def write_report(
     suite: Suite,
     results: pd.DataFrame,
     figures: dict[str, list[Figure]],
+    *,
+    tolerance: float | None = None,
 ) -> Path:
     """Write the self-contained HTML report and return its path.
 
@@ -402,6 +406,9 @@ def write_report(
         The rows of ``results.parquet``.
     figures : dict
         Per-scenario figures from `scenario_figures`, by scenario name.
+    tolerance : float, optional
+        The error a run may have and pass (max |x - x_ref| / x_s); default
+        `DEFAULT_TOLERANCE`.
     """
     path = Path(path)
     parts = [
