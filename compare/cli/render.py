@@ -28,7 +28,8 @@ from reference import Event
 from reference.maps import REGION_NAMES, region
 
 from ..atlas.sweep import Task
-from ..suite import report
+from ..engine_runs import seconds
+from ..suite import decision
 from ..suite.suite_file import SuiteScenario
 
 __all__ = [
@@ -113,22 +114,33 @@ class SweepBar:
             )
 
 
-def print_ranking(results: pd.DataFrame) -> None:
-    """The engine ranking of a finished suite (`compare.suite.report.ranking`)."""
-    ranked = report.ranking(results)
+def print_ranking(results: pd.DataFrame, tolerance: float | None = None) -> None:
+    """Per scenario and engine, whether the paper's law meets the tolerance and with the
+    cheapest passing step (`compare.suite.decision`; the report's first screen, short)."""
+    tol = decision.DEFAULT_TOLERANCE if tolerance is None else tolerance
+    judged = decision.judge(results, tol)
+    cheapest = decision.cheapest_passing(judged[judged["paper_law"]])
+    variants = list(dict.fromkeys(judged["variant"]))
     table = Table(
-        title=f"engines ranked by median {report.ERROR_METRIC} (x_s), best first",
+        title=f"max |x - x_ref| <= {tol:g} x_s with the paper's law? ✓ and the cheapest "
+        + escape("passing dt [s], or ✗ and the best error [x_s]"),
         box=box.SIMPLE_HEAD,
     )
-    for name in ("variant", "friction", "profile"):
-        table.add_column(name, no_wrap=True)
-    for name in ("runs", "failed", "median", "max", "wall s"):
-        table.add_column(name, justify="right", no_wrap=True)
-    for _, r in ranked.iterrows():
-        table.add_row(
-            r["variant"], r["friction"], r["profile"], str(r["runs"]), str(r["failed"]),
-            f"{r['err_median']:.2g}", f"{r['err_max']:.2g}", f"{r['wall_time']:.3g}",
-        )  # fmt: skip
+    table.add_column("scenario", no_wrap=True)
+    for variant in variants:
+        table.add_column(variant, justify="right", min_width=len(variant))
+    cells = {(r.scenario, r.variant): r for r in cheapest.itertuples()}
+    for scenario in dict.fromkeys(judged["scenario"]):
+        row = [str(scenario)]
+        for variant in variants:
+            r = cells.get((scenario, variant))
+            if r is None:
+                row.append("")
+            elif r.passed:
+                row.append(f"[green]✓ {seconds(r.dt).removesuffix(' s')}[/]")
+            else:
+                row.append(f"[red]✗ {'failed' if r.status != 'ok' else f'{r.error:.2g}'}[/]")
+        table.add_row(*row)
     out_console.print(table)
 
 

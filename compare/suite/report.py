@@ -1,377 +1,353 @@
-"""``report.html``: one self-contained page with the results and the figures.
+"""``report.html``: one self-contained page that answers "which engine and settings can I
+trust for this problem, and at what cost?".
 
-Figures are drawn with matplotlib's Agg canvas (no display, no pyplot state) and inlined
-as base64 PNGs, so the page can be mailed or archived alone. It holds the paper's Figs. 3,
-4, 6, 7 and 8 reproduced from the exact reference and the closed forms of
-`reference.maps`, each engine overlaid on the reference per scenario, error vs dt, an
-engine ranking and the full results table.
+The first screen decides: per scenario and engine variant, the cheapest run of the
+engine's own mode closest to the paper's law that meets the tolerance, with a chip per dt
+(its best run there, coloured pass or fail), beside compute cost against accuracy with
+the Pareto front. Below: where tied errors come from, fair rankings (`decision.rankings`),
+what each engine can represent, every scenario with its physical values, runs, overlays
+and error vs dt, and the paper's figures from the exact reference. Tables sort on a click
+(a few lines of inline script: the page works offline, mailed or archived alone); figures
+are inlined PNGs (`figures`).
 """
 
 from __future__ import annotations
 
-import base64
 import html
-import io
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure as MplFigure
 
 from engines import REGISTRY
-from reference import Scenario, Solution, Trajectory, solve
-from reference.maps import REGION_NAMES, f0, g0, region
+from reference.maps import REGION_NAMES, region
 
+from ..engine_runs import seconds
 from ..files import atomic_write
-from ..metrics import spectrum
+from . import decision
+from .decision import DEFAULT_TOLERANCE, ERROR_METRIC
+from .figures import (
+    Figure,
+    cost_accuracy_figure,
+    error_vs_dt_figure,
+    paper_figures,
+    reference_figure,  # noqa: F401  (callers move to `figures` with the suite's Dask runner)
+    scenario_figures,  # noqa: F401
+)
 
 if TYPE_CHECKING:
     from .suite_file import Suite, SuiteScenario
 
-__all__ = [
-    "ERROR_METRIC",
-    "Figure",
-    "engine_capabilities",
-    "error_vs_dt_figure",
-    "paper_figures",
-    "ranking",
-    "reference_figure",
-    "scenario_figures",
-    "write_report",
-]
-
-#: The metric that ranks engines and is drawn against dt: max |x - x_ref| / x_s.
-ERROR_METRIC = "max_abs_err_xs"
-#: The default pass bound on ``ERROR_METRIC``: 1 % of x_s.
-DEFAULT_TOLERANCE = 1e-2
-#: Columns shown in the report's main table and the console summary (when present).
-KEY_COLUMNS = (
-    "scenario",
-    "variant",
-    "friction",
-    "profile",
-    "dt",
-    "status",
-    ERROR_METRIC,
-    "rms_err_xs",
-    "timing_err_median_periods",
-    "missed_events",
-    "spurious_events",
-    "creep_max_xs",
-    "regime_run",
-    "regime_ref",
-    "wall_time",
-)
-#: Samples of the wiper reference for Figs. 6-8: 2^17 over one surface period (1.38 s), so
-#: dt ~ 1e-5 s resolves the natural period (9.6 ms) a thousandfold.
-PAPER_SAMPLES = 2**17
-
-
-@dataclass(frozen=True)
-class Figure:
-    """A rendered figure: title, caption and the PNG as base64 text."""
-
-    title: str
-    caption: str
-    png: str
-
-
-def _render(fig: MplFigure, title: str, caption: str) -> Figure:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
-    return Figure(title, caption, base64.b64encode(buf.getvalue()).decode("ascii"))
-
-
-# --- the paper's figures, from the reference -----------------------------------------------
-
-
-def paper_figures() -> list[Figure]:
-    """Figs. 3, 4, 6, 7 and 8 of the paper, from `reference.maps` and the exact solver."""
-    wiper = Scenario.wiper()
-    sol = solve(wiper, wiper.period_b)
-    traj = sol.sample(np.linspace(0.0, wiper.period_b, PAPER_SAMPLES, endpoint=False))
-    return [_fig3(), _fig4(), _fig6(traj), _fig7(traj), _fig8(traj)]
-
-
-def _fig3() -> Figure:
-    fig = MplFigure(layout="constrained", figsize=(6, 4))
-    ax = fig.add_subplot()
-    om = np.linspace(0.01, 3.0, 1500)
-    curve = f0(om)
-    ax.fill_between(
-        om,
-        0,
-        np.minimum(curve, 10),
-        color="tab:blue",
-        alpha=0.25,
-        label="endless sticking possible (alpha < f0)",
-    )
-    ax.plot(om, curve, "k", label="f0 = 1/|1 - Omega^2|  (eq. 9)")
-    ax.set(xlim=(0, 3), ylim=(0, 5), xlabel="Omega", ylabel="alpha")
-    ax.legend(loc="upper right")
-    return _render(
-        fig,
-        "Fig. 3: where endless sticking is possible",
-        "Above the curve f0 the block must slide at some time; below it, "
-        "some initial state sticks forever.",
-    )
-
-
-def _fig4() -> Figure:
-    fig = MplFigure(layout="constrained", figsize=(11, 4.2))
-    om = np.linspace(0.05, 3.0, 600)
-    al = np.linspace(0.0, 5.0, 500)
-    colors = ["#c6dbef", "#fdd0a2", "#d9d9d9", "#c7e9c0"]
-    for i, eta in enumerate((0.85, 0.2)):
-        ax = fig.add_subplot(1, 2, i + 1)
-        reg = region(alpha=al[:, None], Omega=om[None, :], eta=eta)
-        ax.contourf(om, al, reg, levels=[0.5, 1.5, 2.5, 3.5, 4.5], colors=colors)
-        ax.plot(om, f0(om), "k", lw=1.2, label="f0 (eq. 9)")
-        ax.plot(
-            om,
-            np.where(np.isfinite(g0(Omega=om, eta=eta)), g0(Omega=om, eta=eta), np.nan),
-            "k--",
-            lw=1.2,
-            label="g0 (eq. 22)",
-        )
-        for code, name in REGION_NAMES.items():
-            ax.fill_between([], [], color=colors[code - 1], label=f"{code}: {name}")
-        ax.set(
-            xlim=(0.05, 3),
-            ylim=(0, 5),
-            xlabel="Omega",
-            ylabel="alpha",
-            title=f"({'ab'[i]}) eta = {eta}",
-        )
-        ax.legend(loc="upper right", fontsize=7)
-    return _render(
-        fig,
-        "Fig. 4: partition of the (Omega, alpha) plane",
-        "Long-term responses the closed forms allow, for eta = 0.85 (regions 1 "
-        "and 2 disjoint) and eta = 0.2 < eta_bar = 0.8264 (region 4 appears).",
-    )
-
-
-def _fig6(traj: Trajectory) -> Figure:
-    s = traj.scenario
-    fig = MplFigure(layout="constrained", figsize=(11, 4))
-    ax, zoom = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    ax.plot(traj.t, traj.x_b / s.x_s, color="0.6", label="surface x_b")
-    ax.plot(traj.t, traj.x / s.x_s, "tab:blue", lw=0.8, label="block x")
-    ax.plot(traj.t, traj.x_rel / s.x_s, "tab:red", lw=0.8, label="relative x - x_b")
-    ax.set(xlabel="t [s]", ylabel="position [x_s]", title="(a) one surface period")
-    ax.legend(fontsize=8)
-    zoom.plot(traj.t, traj.x / s.x_s, "tab:blue", lw=0.3)
-    zoom.set(xlabel="t [s]", ylabel="x [x_s]", title="(b) block position alone, magnified")
-    return _render(
-        fig,
-        "Fig. 6: wiper blade, position over one surface period",
-        "Section 5 (alpha = 111.4, Omega = 0.007, eta = 2/3): the block follows "
-        "the surface with fast stick-slip oscillations superposed (b).",
-    )
-
-
-def _fig7(traj: Trajectory) -> Figure:
-    s = traj.scenario
-    v_unit = s.x_s * s.omega_n
-    fig = MplFigure(layout="constrained", figsize=(11, 4))
-    ax, phase = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    ax.plot(traj.t, traj.v / v_unit, "tab:blue", lw=0.5, label="block v")
-    ax.plot(traj.t, traj.v_b / v_unit, color="0.3", label="surface v_b")
-    ax.set(xlabel="t [s]", ylabel="velocity [x_s omega]", title="(a) velocities")
-    ax.legend(fontsize=8)
-    phase.plot(traj.x / s.x_s, traj.v / v_unit, "tab:blue", lw=0.3)
-    phase.set(xlabel="x [x_s]", ylabel="v [x_s omega]", title="(b) phase trajectory")
-    return _render(
-        fig,
-        "Fig. 7: wiper blade, velocity and phase portrait",
-        "After a transient the stick-slip alternation becomes periodic with a "
-        "slowly varying amplitude.",
-    )
-
-
-def _fig8(traj: Trajectory) -> Figure:
-    s = traj.scenario
-    freq, amp = spectrum(traj)
-    fig = MplFigure(layout="constrained", figsize=(8, 4))
-    ax = fig.add_subplot()
-    keep = (freq > 0) & (freq < 5 * s.omega_n / (2 * np.pi))
-    ax.semilogy(freq[keep], amp[keep] / s.x_s, "tab:blue", lw=0.7)
-    ax.axvline(s.omega_b / (2 * np.pi), color="tab:green", ls=":", label="surface frequency")
-    ax.axvline(s.omega_n / (2 * np.pi), color="tab:red", ls=":", label="natural frequency")
-    ax.set(xlabel="frequency [Hz]", ylabel="|X(f)| [x_s]", title="spectrum of x(t)")
-    ax.legend(fontsize=8)
-    return _render(
-        fig,
-        "Fig. 8: wiper blade, frequency spectrum of x(t)",
-        "One surface period: the dominant peak is at the surface frequency, a "
-        "second major one at the natural frequency of the mass-spring system.",
-    )
-
-
-def reference_figure(spec: SuiteScenario, sol: Solution) -> Figure:
-    """The exact solution alone: positions and velocities, stick phases shaded."""
-    s = spec.scenario
-    traj = sol.sample(np.linspace(0.0, spec.t_end, 20_000))
-    fig = MplFigure(layout="constrained", figsize=(11, 5.5))
-    pos, vel = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2, sharex=None)
-    pos.plot(traj.t, traj.x_b / s.x_s, color="0.6", label="plate x_b")
-    pos.plot(traj.t, traj.x / s.x_s, "tab:blue", lw=0.8, label="block x")
-    pos.plot(traj.t, traj.x_rel / s.x_s, "tab:red", lw=0.8, label="x - x_b")
-    v_unit = s.x_s * s.omega_n
-    vel.plot(traj.t, traj.v_b / v_unit, color="0.6", label="plate v_b")
-    vel.plot(traj.t, traj.v / v_unit, "tab:blue", lw=0.8, label="block v")
-    for phase in sol.phases:
-        if phase.kind == "stick":
-            for ax in (pos, vel):
-                ax.axvspan(phase.t_start, phase.t_end, color="tab:green", alpha=0.12, lw=0)
-    pos.set(ylabel="position [x_s]", title=f"{spec.name}: exact reference (stick shaded)")
-    vel.set(xlabel="t [s]", ylabel="velocity [x_s omega]")
-    pos.legend(fontsize=8, loc="upper right")
-    vel.legend(fontsize=8, loc="upper right")
-    return _render(fig, f"{spec.name}: exact reference", spec.description)
-
-
-# --- engines against the reference ---------------------------------------------------------
-
-
-def scenario_figures(
-    spec: SuiteScenario, sol: Solution, runs: Sequence[Trajectory]
-) -> list[Figure]:
-    """Each engine variant overlaid on the reference (finest dt, tuned profile if run).
-
-    Left: block position x / x_s against t / T_n; right: |x - x_ref| / x_s.
-    One row per engine variant, one line per friction mode.
-    """
-    shown = [r for r in runs if r.ok and r.run.dt == spec.dts[0]]
-    profiles = sorted(r.run.profile for r in shown)
-    profile = "tuned" if "tuned" in profiles else next(iter(profiles), "")
-    shown = [r for r in shown if r.run.profile == profile]
-    variants = list(dict.fromkeys(r.run.variant for r in shown))
-    s = spec.scenario
-    fine = np.arange(0.0, spec.t_end, min(spec.dts[0], s.period_n / 200))
-    ref = sol.sample(fine)
-    rows = max(len(variants), 1)
-    fig = MplFigure(layout="constrained", figsize=(12, 2.6 * rows + 0.6))
-    for i, variant in enumerate(variants or ["(no successful run)"]):
-        ax, err = fig.add_subplot(rows, 2, 2 * i + 1), fig.add_subplot(rows, 2, 2 * i + 2)
-        ax.plot(ref.t / s.period_n, ref.x / s.x_s, "k", lw=2.2, alpha=0.5, label="reference")
-        for run in (r for r in shown if r.run.variant == variant):
-            exact = sol.sample(run.t)
-            label = run.run.friction
-            ax.plot(run.t / s.period_n, run.x / s.x_s, lw=0.8, label=label)
-            err.semilogy(
-                run.t / s.period_n, np.abs(run.x - exact.x) / s.x_s + 1e-16, lw=0.7, label=label
-            )
-        ax.set(ylabel="x / x_s", title=f"{variant} ({profile}, dt = {spec.dts[0]:g} s)")
-        err.set(ylabel="|x - x_ref| / x_s", title="error against the reference")
-        ax.legend(fontsize=7, loc="upper right")
-        if i == rows - 1:
-            ax.set_xlabel("t / T_n")
-            err.set_xlabel("t / T_n")
-    return [_render(fig, f"{spec.name}: engines on the reference", spec.description)]
-
-
-def error_vs_dt_figure(name: str, results: pd.DataFrame) -> Figure | None:
-    """``ERROR_METRIC`` against dt for each variant x mode of scenario ``name``, log-log.
-
-    None when the scenario has no successful run with that metric.
-    """
-    if ERROR_METRIC not in results.columns:
-        return None
-    rows = results[(results["scenario"] == name) & (results["status"] == "ok")]
-    rows = rows[np.isfinite(rows[ERROR_METRIC].astype(float))]
-    if rows.empty:
-        return None
-    fig = MplFigure(layout="constrained", figsize=(11, 4))
-    variants = sorted(rows["variant"].unique())
-    colors = {v: f"C{i}" for i, v in enumerate(variants)}
-    styles = dict(zip(sorted(rows["friction"].unique()), ("-", "--", ":", "-."), strict=False))
-    for i, profile in enumerate(("tuned", "default")):
-        ax = fig.add_subplot(1, 2, i + 1)
-        of_profile = rows[rows["profile"] == profile]
-        for (variant, friction), grp in of_profile.groupby(["variant", "friction"]):
-            grp = grp.sort_values("dt")
-            ax.loglog(
-                grp["dt"],
-                grp[ERROR_METRIC].astype(float) + 1e-16,
-                marker="o",
-                ls=styles.get(friction, "-"),
-                color=colors[variant],
-                label=f"{variant} {friction}",
-            )
-        ax.set(xlabel="dt [s]", ylabel=f"{ERROR_METRIC} [x_s]", title=f"profile {profile}")
-        if ax.has_data():
-            ax.legend(fontsize=7)
-    return _render(
-        fig,
-        f"{name}: error vs dt",
-        "Max position error against the reference for each engine (colour) and friction "
-        "mode (line style), per settings profile.",
-    )
-
-
-def ranking(results: pd.DataFrame) -> pd.DataFrame:
-    """Engines ranked by the median of ``ERROR_METRIC`` over their runs (best first).
-
-    One row per variant x friction mode x profile: runs, failed runs, median and max error,
-    total wall time. Failed runs count as infinite error in the median, so an engine
-    cannot rank well by failing its hard cases.
-    """
-    if results.empty:
-        return pd.DataFrame()
-    err = results.get(ERROR_METRIC, pd.Series(np.nan, index=results.index)).astype(float)
-    err = err.where(results["status"] == "ok", np.inf)
-    frame = results.assign(_err=err, _failed=results["status"] != "ok")
-    table = frame.groupby(["variant", "friction", "profile"], as_index=False).agg(
-        runs=("status", "size"),
-        failed=("_failed", "sum"),
-        err_median=("_err", "median"),
-        err_max=("_err", "max"),
-        wall_time=("wall_time", "sum"),
-    )
-    return table.sort_values(
-        ["err_median", "failed", "wall_time"], na_position="last", ignore_index=True
-    )
+__all__ = ["DEFAULT_TOLERANCE", "ERROR_METRIC", "engine_capabilities", "write_report"]
 
 
 def engine_capabilities(results: pd.DataFrame) -> pd.DataFrame:
     """What each engine variant of ``results`` can represent, from its `Capabilities`:
     engine package and version, native mu_s != mu_k, friction modes, normal force, and
     the notes on what it cannot model faithfully (or emulates)."""
-    if results.empty:
-        return pd.DataFrame()
     rows = []
-    for variant in sorted(results["variant"].unique()):
+    for variant in dict.fromkeys(results["variant"]) if len(results) else ():
         engine = REGISTRY[variant]
         caps = engine.capabilities
         rows.append(
             {
                 "variant": variant,
                 "engine": f"{engine.distribution} {engine.version}",
-                "native mu_s != mu_k": "yes" if caps.native_static_kinetic else "no",
-                "friction modes": ", ".join(caps.friction_modes),
-                "normal force": "yes" if caps.normal_force else "no",
+                "native": "yes" if caps.native_static_kinetic else "no",
+                "modes": ", ".join(caps.friction_modes),
+                "normal": "yes" if caps.normal_force else "no",
                 "notes": caps.notes,
             }
         )
     return pd.DataFrame(rows)
 
 
-# --- the page ------------------------------------------------------------------------------
+# --- tables --------------------------------------------------------------------------------
 
-STYLE = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1300px; color: #222; }
-table { border-collapse: collapse; font-size: 12px; margin: 1em 0; }
-th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; }
-th { background: #f0f0f0; }
-figure { margin: 1.5em 0; }
-figcaption { font-size: 13px; color: #555; max-width: 900px; }
-img { max-width: 100%; }
-"""
+
+@dataclass(frozen=True)
+class Column:
+    """A table column: its header in words with the unit, the frame's key, and how to show
+    a value (numbers right-aligned and sorted by value, text left)."""
+
+    header: str
+    key: str
+    show: Callable[[Any], str] | None = None  # None: text
+
+    @property
+    def numeric(self) -> bool:
+        """Whether the column holds numbers."""
+        return self.show is not None
+
+
+def _sci(value: Any) -> str:
+    return "" if _missing(value) else f"{float(value):.2g}"
+
+
+def _count(value: Any) -> str:
+    return "" if _missing(value) else f"{int(value)}"
+
+
+def _dt(value: Any) -> str:
+    return "" if _missing(value) else seconds(float(value)).removesuffix(" s")
+
+
+def _missing(value: Any) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
+def _table(frame: pd.DataFrame, columns: Sequence[Column], *, css: str = "") -> str:
+    """A sortable HTML table of ``frame``'s ``columns`` (click a header to sort)."""
+    head = "".join(
+        f'<th class="{"num" if c.numeric else "text"}">{html.escape(c.header)}</th>'
+        for c in columns
+    )
+    body = []
+    for row in frame.to_dict("records"):
+        cells = []
+        for c in columns:
+            value = row.get(c.key)
+            if c.show is None:
+                cells.append(
+                    f'<td class="text">{html.escape("" if _missing(value) else str(value))}</td>'
+                )
+            else:
+                sort = "NaN" if _missing(value) else repr(float(value))
+                cells.append(f'<td class="num" data-v="{sort}">{c.show(value)}</td>')
+        body.append(f"<tr>{''.join(cells)}</tr>")
+    return (
+        f'<table class="sortable {css}"><thead><tr>{head}</tr></thead>'
+        f"<tbody>{''.join(body)}</tbody></table>"
+    )
+
+
+RANKING_COLUMNS = (
+    Column("rank", "rank", _count),
+    Column("engine variant", "variant"),
+    Column("friction", "friction"),
+    Column("profile", "profile"),
+    Column("dt [s]", "dt", _dt),
+    Column("runs", "runs", _count),
+    Column("passed", "passed", _count),
+    Column("failed", "failed", _count),
+    Column("median max error [x_s]", "median_error", _sci),
+    Column("worst max error [x_s]", "worst_error", _sci),
+    Column("missed + spurious events", "wrong_events", _count),
+    Column("median compute [s per simulated s]", "median_cost", _sci),
+)
+BEST_COLUMNS = (
+    Column("scenario", "scenario"),
+    Column("engine variant", "variant"),
+    Column("dt [s]", "dt", _dt),
+    Column("friction", "friction"),
+    Column("profile", "profile"),
+    Column("max |x − x_ref| [x_s]", "error", _sci),
+    Column("missed events", "missed_events", _count),
+    Column("spurious events", "spurious_events", _count),
+    Column("creep in stick, max [x_s]", "creep_max_xs", _sci),
+    Column("steps per s", "steps_per_s", _sci),
+    Column("compute [s per simulated s]", "cost", _sci),
+    Column("verdict", "verdict"),
+)
+RUN_COLUMNS = (
+    Column("engine variant", "variant"),
+    Column("friction", "friction"),
+    Column("profile", "profile"),
+    Column("dt [s]", "dt", _dt),
+    Column("max |x − x_ref| [x_s]", "error", _sci),
+    Column("RMS error [x_s]", "rms_err_xs", _sci),
+    Column("event timing error, median [T_n]", "timing_err_median_periods", _sci),
+    Column("missed events", "missed_events", _count),
+    Column("spurious events", "spurious_events", _count),
+    Column("creep in stick, max [x_s]", "creep_max_xs", _sci),
+    Column("long-term regime: engine", "regime_run"),
+    Column("exact", "regime_ref"),
+    Column("compute [s per simulated s]", "cost", _sci),
+    Column("verdict", "verdict"),
+)
+CAPABILITY_COLUMNS = (
+    Column("engine variant", "variant"),
+    Column("package", "engine"),
+    Column("own μ_s ≠ μ_k", "native"),
+    Column("friction modes", "modes"),
+    Column("normal force", "normal"),
+    Column("what it cannot model faithfully, or emulates", "notes"),
+)
+
+
+# --- the first screen ----------------------------------------------------------------------
+
+
+def _verdict(row: dict[str, Any]) -> str:
+    return "pass" if row["passed"] else row["reason"] or "fail"
+
+
+def _chip(row: dict[str, Any] | None, dt: float) -> str:
+    label = _dt(dt)
+    if row is None:
+        return f'<span class="chip none" title="not run at dt = {seconds(dt)}">{label}</span>'
+    tip = f"dt = {seconds(dt)}: {row['friction']} · {row['profile']}, " + (
+        f"error {row['error']:.2g} x_s, {_count(row.get('missed_events'))} missed / "
+        f"{_count(row.get('spurious_events'))} spurious events, creep "
+        f"{_sci(row.get('creep_max_xs'))} x_s, {_sci(row['steps_per_s'])} steps/s"
+        if row["status"] == "ok"
+        else row["reason"]
+    )
+    css = "pass" if row["passed"] else "fail"
+    return f'<span class="chip {css}" title="{html.escape(tip)}">{label}</span>'
+
+
+def _cell(best: dict[str, Any] | None, per_dt: pd.DataFrame, dts: Sequence[float]) -> str:
+    if best is None:
+        return '<td class="cell none">not run</td>'
+    by_dt = {float(r["dt"]): r for r in per_dt.to_dict("records")}
+    chips = "".join(_chip(by_dt.get(dt), dt) for dt in dts)
+    if best["passed"]:
+        head = (
+            f"<b>✓ {_dt(best['dt'])} s</b> · {best['profile']}<br>"
+            f"{best['error']:.2g} x_s · {best['cost']:.2g} s/s"
+        )
+    else:
+        what = f"{best['error']:.2g} x_s" if best["status"] == "ok" else "failed"
+        head = f"<b>✗</b> best {what}<br>{_dt(best['dt'])} s · {best['profile']}"
+    css = "pass" if best["passed"] else "fail"
+    return f'<td class="cell {css}">{head}<div class="chips">{chips}</div></td>'
+
+
+def _decision_matrix(judged: pd.DataFrame, suite: Suite) -> str:
+    """Scenario x engine variant: the cheapest passing run of the engine's paper-law mode,
+    with one chip per dt for the best run there."""
+    law = judged[judged["paper_law"]]
+    cheapest = {
+        (r["scenario"], r["variant"]): r for r in decision.cheapest_passing(law).to_dict("records")
+    }
+    best = decision.best_at_each_dt(law)
+    variants = list(dict.fromkeys(judged["variant"]))
+    modes = {v: REGISTRY[v].default_friction for v in variants}
+    head = "".join(
+        f"<th>{html.escape(v)}<br><small>{html.escape(modes[v])}</small></th>" for v in variants
+    )
+    rows = []
+    for spec in suite.scenarios:
+        s = spec.scenario
+        code = int(region(alpha=s.alpha, Omega=s.Omega, eta=s.eta))
+        cells = "".join(
+            _cell(
+                cheapest.get((spec.name, v)),
+                best[(best["scenario"] == spec.name) & (best["variant"] == v)],
+                spec.dts,
+            )
+            for v in variants
+        )
+        rows.append(
+            f'<tr><th class="scenario"><a href="#scenario-{html.escape(spec.name)}">'
+            f"{html.escape(spec.name)}</a><br><small>region {code} · α {s.alpha:.3g} · "
+            f"Ω {s.Omega:.3g} · η {s.eta:.3g}</small></th>{cells}</tr>"
+        )
+    return (
+        f'<table class="matrix"><thead><tr><th>scenario</th>{head}</tr></thead>'
+        f"<tbody>{''.join(rows)}</tbody></table>"
+    )
+
+
+def _first_screen(
+    judged: pd.DataFrame, suite: Suite, tolerance: float, main: decision.Ranking
+) -> str:
+    x_s = {spec.scenario.x_s for spec in suite.scenarios}
+    stretch = f" ({1e3 * x_s.pop():.3g} mm here)" if len(x_s) == 1 else ""
+    passing = judged[judged["paper_law"] & judged["passed"]]
+    explain = (
+        f"A run <b>passes</b> when it completes and its largest position error max |x − x_ref| "
+        f"stays within <b>{tolerance:g} x_s</b>, x_s = μ_s N / k being the spring's stretch at "
+        f"breakaway{stretch} (set with <code>--tolerance</code>; default {DEFAULT_TOLERANCE:g}). "
+        "Each cell: the cheapest passing run of the engine's own mode closest to the paper's "
+        "law (under its name: native μ_s ≠ μ_k, else the switch emulation; drake-discrete has "
+        "only one coefficient) — its dt, profile, error and compute seconds per simulated "
+        "second — and one chip per dt, green where its best run there passes (hover for the "
+        "numbers: error, events, creep, steps/s)."
+    )
+    chart = cost_accuracy_figure(main.table, tolerance, "Compute cost against accuracy")
+    ties = decision.ties(main)
+    why = (
+        "<b>Where tied errors come from</b> (finest dt; "
+        + html.escape(main.label)
+        + ")<ul>"
+        + "".join(f"<li>{html.escape(t)}</li>" for t in ties)
+        + "</ul>"
+        if ties
+        else ""
+    )
+    return (
+        f'<section id="decision"><p class="lead">{len(judged)} engine runs; '
+        f"{passing['scenario'].nunique()} of {len(suite.scenarios)} scenarios have an engine "
+        f"that passes with the paper's law. {explain}</p>{_decision_matrix(judged, suite)}"
+        f'<div class="first"><div class="chart">{_figure_html(chart) if chart else ""}</div>'
+        f'<div class="ties">{why}</div></div></section>'
+    )
+
+
+# --- the sections below --------------------------------------------------------------------
+
+
+def _ranking_html(ranking: decision.Ranking, tolerance: float, *, first: bool) -> str:
+    """A ranking's tables, one per dt (the finest open); the first ranking's chart and ties
+    are on the first screen, a further one's here."""
+    parts = [f"<h3>{html.escape(ranking.label)}</h3>"]
+    ties = [] if first else decision.ties(ranking)
+    chart = (
+        None if first else cost_accuracy_figure(ranking.table, tolerance, "Cost against accuracy")
+    )
+    if chart is not None:
+        parts.append(_figure_html(chart))
+    if ties:
+        parts.append(
+            '<div class="ties"><b>Where tied errors come from.</b><ul>'
+            + "".join(f"<li>{html.escape(t)}</li>" for t in ties)
+            + "</ul></div>"
+        )
+    for i, (dt, rows) in enumerate(ranking.table.groupby("dt", sort=True)):
+        parts.append(
+            f"<details{' open' if i == 0 else ''}><summary>dt = {seconds(float(dt))}: "
+            f"{len(rows)} configurations</summary>{_table(rows, RANKING_COLUMNS)}</details>"
+        )
+    return "".join(parts)
+
+
+def _si_values(spec: SuiteScenario) -> str:
+    s = spec.scenario
+    code = int(region(alpha=s.alpha, Omega=s.Omega, eta=s.eta))
+    return (
+        f"m = {1e3 * s.mass:.4g} g, k = {s.stiffness:.4g} N/m, μ_s = {s.mu_s:.4g}, "
+        f"μ_k = {s.mu_k:.4g}, P = {s.load:.4g} N, N = {s.normal_force:.4g} N, "
+        f"A = {1e3 * s.amplitude:.4g} mm, plate {s.omega_b / (2 * math.pi):.4g} Hz, "
+        f"x_s = {1e3 * s.x_s:.4g} mm, natural period T_n = {1e3 * s.period_n:.4g} ms — "
+        f"α = {s.alpha:.4g}, Ω = {s.Omega:.4g}, η = {s.eta:.4g}, region {code} "
+        f"({REGION_NAMES[code]}); {spec.periods:g} plate periods = {spec.t_end:.4g} s"
+    )
+
+
+def _scenario_html(
+    spec: SuiteScenario, judged: pd.DataFrame, figures: Sequence[Figure], tolerance: float
+) -> str:
+    rows = judged[judged["scenario"] == spec.name]
+    ordered = rows.assign(_broken=rows["status"] != "ok").sort_values(
+        ["_broken", "error"], na_position="last", kind="stable"
+    )
+    ordered = ordered.assign(verdict=[_verdict(r) for r in ordered.to_dict("records")])
+    parts = [
+        f'<h3 id="scenario-{html.escape(spec.name)}">{html.escape(spec.name)}</h3>',
+        f'<p>{html.escape(spec.description)}</p><p class="si">{html.escape(_si_values(spec))}</p>',
+        f"<details><summary>{len(rows)} runs, best first (sortable)</summary>"
+        f"{_table(ordered, RUN_COLUMNS, css='runs')}</details>",
+        *(_figure_html(f) for f in figures),
+    ]
+    dt_fig = error_vs_dt_figure(spec.name, rows, tolerance)
+    if dt_fig is not None:
+        parts.append(_figure_html(dt_fig))
+    return "".join(parts)
 
 
 def _figure_html(fig: Figure) -> str:
@@ -382,8 +358,67 @@ def _figure_html(fig: Figure) -> str:
     )
 
 
-def _table_html(frame: pd.DataFrame) -> str:
-    return frame.to_html(index=False, na_rep="", float_format=lambda v: f"{v:.4g}", border=0)
+STYLE = """
+body { font-family: system-ui, sans-serif; margin: 1em auto; max-width: 1880px; padding: 0 1em;
+       color: #222; }
+h1 { font-size: 22px; margin: 0.2em 0; }
+.lead { font-size: 13px; max-width: 1500px; margin: 0.3em 0 0.6em; }
+.first { display: flex; gap: 1em; align-items: flex-start; }
+.chart { flex: 0 0 auto; } .chart figure { margin: 0; } .chart img { width: 600px; }
+.first .ties { flex: 1 1 400px; font-size: 12.5px; }
+table { border-collapse: collapse; font-size: 12px; margin: 0.6em 0; }
+th, td { border: 1px solid #ccc; padding: 2px 6px; vertical-align: top; }
+th { background: #f0f0f0; }
+td.num, th.num { text-align: right; font-variant-numeric: tabular-nums; }
+td.text, th.text { text-align: left; }
+table.sortable th { cursor: pointer; user-select: none; }
+table.sortable th[data-order="asc"]::after { content: " ▲"; }
+table.sortable th[data-order="desc"]::after { content: " ▼"; }
+table.runs { table-layout: fixed; width: 100%; } table.runs td { overflow-wrap: anywhere; }
+table.matrix td.cell { min-width: 118px; font-size: 11.5px; line-height: 1.3; }
+table.matrix th.scenario { text-align: left; white-space: nowrap; }
+td.pass { background: #e3f4e1; } td.fail { background: #fbe3e0; } td.none { color: #999; }
+.chips { margin-top: 2px; white-space: nowrap; }
+.chip { display: inline-block; font-size: 10px; padding: 0 3px; margin-right: 2px;
+        border-radius: 3px; color: #fff; }
+.chip.pass { background: #2e7d32; } .chip.fail { background: #c62828; }
+.chip.none { background: #bbb; }
+.ties { font-size: 13px; background: #fff8e1; padding: 0.4em 0.8em; max-width: 1500px; }
+.si { font-size: 13px; color: #333; }
+details { margin: 0.4em 0; } summary { cursor: pointer; font-size: 13px; }
+figure { margin: 1em 0; }
+figcaption { font-size: 13px; color: #555; max-width: 1100px; }
+img { max-width: 100%; }
+"""
+
+#: Click a header to sort its table by that column (numbers by value, text by text); again
+#: to reverse. Empty numbers sort last.
+SORT_SCRIPT = """
+document.querySelectorAll("table.sortable").forEach(function (table) {
+  table.querySelectorAll("thead th").forEach(function (th, col) {
+    th.addEventListener("click", function () {
+      var asc = th.dataset.order !== "asc";
+      table.querySelectorAll("thead th").forEach(function (h) { delete h.dataset.order; });
+      th.dataset.order = asc ? "asc" : "desc";
+      var body = table.tBodies[0];
+      var rows = Array.prototype.slice.call(body.rows);
+      var key = function (row) {
+        var cell = row.cells[col];
+        return cell.dataset.v === undefined ? cell.textContent : parseFloat(cell.dataset.v);
+      };
+      rows.sort(function (a, b) {
+        var x = key(a), y = key(b), c;
+        if (typeof x === "number") {
+          if (isNaN(x) || isNaN(y)) { return isNaN(x) - isNaN(y); }
+          c = x - y;
+        } else { c = x.localeCompare(y); }
+        return asc ? c : -c;
+      });
+      rows.forEach(function (row) { body.appendChild(row); });
+    });
+  });
+});
+"""
 
 
 def write_report(
@@ -405,47 +440,47 @@ def write_report(
     results : DataFrame
         The rows of ``results.parquet``.
     figures : dict
-        Per-scenario figures from `scenario_figures`, by scenario name.
+        Per-scenario figures from `figures.scenario_figures`, by scenario name.
     tolerance : float, optional
         The error a run may have and pass (max |x - x_ref| / x_s); default
         `DEFAULT_TOLERANCE`.
     """
-    path = Path(path)
+    tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
+    judged = decision.judge(results, tol)
+    rankings = decision.rankings(judged)
+    best = decision.best_at_each_dt(judged[judged["paper_law"]]) if len(judged) else judged
+    best = best.assign(verdict=[_verdict(r) for r in best.to_dict("records")])
     parts = [
-        f"<h1>stickslip report: {html.escape(suite.name)}</h1>",
-        f"<p>{html.escape(suite.description)} Suite file: <code>{html.escape(suite.source)}"
-        f"</code>. {len(results)} engine runs.</p>",
-        "<h2>Engine ranking</h2>",
-        _table_html(ranking(results)),
-        "<h2>Engines: what each can represent</h2>",
-        _table_html(engine_capabilities(results)),
-        "<h2>The paper's figures, from the exact reference</h2>",
-        *(_figure_html(f) for f in paper_figures()),
-        "<h2>Scenarios</h2>",
-    ]
-    for spec in suite.scenarios:
-        s = spec.scenario
-        parts.append(
-            f"<h3>{html.escape(spec.name)}</h3><p>{html.escape(spec.description)} "
-            f"alpha = {s.alpha:.4g}, Omega = {s.Omega:.4g}, eta = {s.eta:.4g}, region "
-            f"{int(region(alpha=s.alpha, Omega=s.Omega, eta=s.eta))}, "
-            f"{spec.periods:g} surface periods.</p>"
-        )
-        rows = results[results["scenario"] == spec.name] if len(results) else results
-        parts.append(_table_html(rows[[c for c in KEY_COLUMNS if c in rows.columns]]))
-        parts.extend(_figure_html(f) for f in figures.get(spec.name, []))
-        dt_fig = error_vs_dt_figure(spec.name, results) if len(results) else None
-        if dt_fig is not None:
-            parts.append(_figure_html(dt_fig))
-    parts += [
-        "<h2>All results</h2>",
-        "<details><summary>every column</summary>",
-        _table_html(results),
+        f"<h1>stickslip · {html.escape(suite.name)}: which engine and settings meet the "
+        "tolerance, at what cost</h1>",
+        _first_screen(judged, suite, tol, rankings[0]) if rankings else "<p>No engine runs.</p>",
+        "<details><summary>The same in numbers: the best run of each scenario, engine and dt "
+        "(sortable)</summary>",
+        _table(best, BEST_COLUMNS),
         "</details>",
+        '<h2>Rankings</h2><p class="lead">Each table ranks configurations (engine variant, '
+        "friction mode, profile) at each dt apart, over runs every row of it shares: by runs "
+        "passed, then failed runs, then the median of the max error. A failed run is "
+        "counted, never given an error.</p>",
+        *(_ranking_html(r, tol, first=i == 0) for i, r in enumerate(rankings)),
+        "<h2>Engines: what each can represent</h2>",
+        _table(engine_capabilities(results), CAPABILITY_COLUMNS),
+        "<h2>Scenarios</h2>",
+        f"<p>Suite file: <code>{html.escape(suite.source)}</code>. "
+        f"{html.escape(suite.description)}</p>",
+        *(
+            _scenario_html(spec, judged, figures.get(spec.name, []), tol)
+            for spec in suite.scenarios
+        ),
+        "<h2>The paper's figures, from the exact reference</h2>",
+        "<details><summary>Figs. 3, 4, 6, 7 and 8</summary>",
+        *(_figure_html(f) for f in paper_figures()),
+        "</details>",
+        "<p>Every column of every run: <code>results.parquet</code> beside this page.</p>",
     ]
     page = (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
         f"<title>stickslip: {html.escape(suite.name)}</title><style>{STYLE}</style></head>"
-        f"<body>{''.join(parts)}</body></html>"
+        f"<body>{''.join(parts)}<script>{SORT_SCRIPT}</script></body></html>"
     )
-    return atomic_write(path, lambda tmp: tmp.write_text(page, encoding="utf-8"))
+    return atomic_write(Path(path), lambda tmp: tmp.write_text(page, encoding="utf-8"))
