@@ -311,7 +311,8 @@ def _ranking_html(ranking: decision.Ranking, tolerance: float, *, first: bool) -
     for i, (dt, rows) in enumerate(ranking.table.groupby("dt", sort=True)):
         parts.append(
             f"<details{' open' if i == 0 else ''}><summary>dt = {seconds(float(dt))}: "
-            f"{len(rows)} configurations</summary>{_table(rows, RANKING_COLUMNS)}</details>"
+            f"{len(rows)} configurations</summary>{_table(rows, RANKING_COLUMNS, css='ranking')}"
+            "</details>"
         )
     return "".join(parts)
 
