@@ -88,12 +88,13 @@ def test_suite_writes_the_results_table(finished: tuple[Path, str]) -> None:
 def test_suite_writes_report_and_recordings(finished: tuple[Path, str]) -> None:
     out, stdout = finished
     page = (out / "report.html").read_text()
-    # 5 paper figures + per scenario (overlay, error vs dt)
-    assert page.count("data:image/png;base64,") == len(PAPER_FIGURES) + 2 * 2
+    # 5 paper figures, cost against accuracy, per scenario (overlay, error vs dt)
+    assert page.count("data:image/png;base64,") == len(PAPER_FIGURES) + 1 + 2 * 2
     for title in PAPER_FIGURES:
         assert title in page
-    assert "stick-slip: error vs dt" in page and "locking: engines on the reference" in page
-    assert "<script" not in page and 'src="http' not in page  # self-contained
+    assert "stick-slip: error vs dt" in page
+    assert "locking: each engine&#x27;s headline run on the reference" in page
+    assert "<script src" not in page and 'src="http' not in page  # self-contained
     # what each engine can represent, from its Capabilities (emulations named as such)
     assert "Engines: what each can represent" in page
     for name in ENGINES:
@@ -101,7 +102,7 @@ def test_suite_writes_report_and_recordings(finished: tuple[Path, str]) -> None:
         assert html.escape(notes.split("'")[0]) in page  # up to the first quote (escaped)
     for name in ("stick-slip", "locking"):
         assert (out / f"{name}.rrd").stat().st_size > 0
-    assert "ranked" in stdout and all(e in stdout for e in ENGINES)
+    assert "with the paper's law?" in stdout and all(e in stdout for e in ENGINES)
 
 
 def test_compare_runs_one_scenario(tmp_path: Path) -> None:

@@ -262,10 +262,13 @@ def scenario_figures(
         for ax in (whole, zoom):
             ax.plot(run.t / s.period_n, run.x / s.x_s, color=color, lw=1.4, label=run.run.variant)
             ax.plot(ref.t / s.period_n, ref.x / s.x_s, label="reference (exact)", **REFERENCE_STYLE)
-        lo, hi = t_worst / s.period_n - ZOOM_PERIODS, t_worst / s.period_n + ZOOM_PERIODS
-        zoom.set_xlim(max(lo, 0.0), min(hi, spec.t_end / s.period_n))
+        end = spec.t_end / s.period_n
+        lo = max(t_worst / s.period_n - ZOOM_PERIODS, 0.0)
+        hi = min(t_worst / s.period_n + ZOOM_PERIODS, end)
+        zoom.set_xlim(lo, hi)
         _fit_y(zoom, [run.t, ref.t], [run.x / s.x_s, ref.x / s.x_s], s.period_n)
-        whole.axvspan(max(lo, 0.0), hi, color="0.85", zorder=0)
+        if hi - lo < end:  # the zoom shows a part: shade it in the whole run
+            whole.axvspan(lo, hi, color="0.85", zorder=0)
         after = run.t > 0
         err.semilogy(*_envelope(run.t[after] / s.period_n, error[after]), color=color, lw=0.8)
         positive = error[after][error[after] > 0]
