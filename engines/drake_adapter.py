@@ -24,7 +24,15 @@ Two variants:
   mu_s to mu_k for 1 <= s <= 3 and mu_k beyond (step5 is the quintic smoothstep; the
   stick law was measured to follow it, see `test_drake_adapter.py`). So mu_s != mu_k is
   native (``"native"``), but a "stick" is a creep at the slip speed that carries the
-  needed friction: |v_rel| = v_s step5^-1(|f| / F_s), up to v_s.
+  needed friction: |v_rel| = v_s step5^-1(|f| / F_s), up to v_s. And the law is the
+  *classic* Coulomb law, not the paper's: the curve depends on the slip speed alone, so a
+  block that comes to rest gets mu_s whatever it was doing, and sticks where the force
+  needed lies within F_s. The paper's law (eq. 15) sticks at the end of a slide only
+  within F_k and reverses where F_k < |f| <= F_s; in such cases drake-continuous departs
+  from the reference by the two laws' difference, whatever its settings (measured on the
+  suite's stick-slip case, alpha 3, Omega 0.4, 4 periods: 0.156 x_s from the paper's law,
+  1.0e-3 x_s from an event-located classic-law integrator; integrator accuracy 1e-8 and
+  1e-9 give the same 0.156).
 - ``drake-discrete``: ``time_step = dt``. Friction is a velocity-level constraint in the
   discrete contact solver; Drake's discrete models use the dynamic coefficient only, so
   mu_s != mu_k cannot be represented (``"static"`` sets the dynamic coefficient to mu_s).
@@ -121,8 +129,12 @@ class DiscreteSettings:
     dissipation: float | None = None
 
 
-#: ``drake-continuous`` ``"tuned"`` profile; measured on the stick-slip case (2 periods,
-#: dt = 1e-5, max|x - x_ref| / x_s, this machine):
+#: ``drake-continuous`` ``"tuned"`` profile; measured on the suite's native-stick-slip case
+#: (alpha 3, Omega 0.5, 2 periods, dt = 1e-5, max|x - x_ref| / x_s, this machine), where
+#: the paper's law and Drake's classic one coincide (every slide end there needs more than
+#: F_s to stick). Against Drake's own law the setting holds elsewhere too: 1.0e-3 x_s from
+#: a classic-law integrator at alpha 3, Omega 0.4 over 4 periods, where the paper's law
+#: differs by 0.156 x_s (see the module docstring).
 #:
 #: - v_s sets the error floor: 3.0e-3 at the default 1e-4 m/s (RK3 at 1e-6 .. 1e-7,
 #:   Radau3 at 1e-8 agree), 7.4e-4 at 1e-5 m/s. The slip onset is late because the
@@ -412,9 +424,12 @@ class DrakeContinuous(_DrakeEngine):
         normal_force=True,
         stick_flag=False,
         notes=(
-            "mu_s != mu_k natively (Stribeck curve over the stiction tolerance v_s), but a "
-            "stick is a creep: the friction is a steep function of the slip speed below v_s, "
-            "so a held block slides at |v_rel| = v_s step5^-1(|f| / F_s) <= v_s. Compliant "
+            "mu_s != mu_k natively (Stribeck curve over the stiction tolerance v_s), but "
+            "with the classic Coulomb law: a block coming to rest gets mu_s, so where the "
+            "paper's law reverses (F_k < force to stick <= F_s, eq. 15) Drake sticks, and its "
+            "error there is the laws' difference, not its accuracy. A stick is a creep: the "
+            "friction is a steep function of the slip speed below v_s, so a held block "
+            "slides at |v_rel| = v_s step5^-1(|f| / F_s) <= v_s. Compliant "
             "point contact; the plate follows x_b through a PD servo with feedforward (not "
             "prescribed exactly). Slow: the stiff stick needs ~1e5 integrator steps per "
             "period at the tuned v_s = 1e-5 m/s."

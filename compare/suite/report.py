@@ -23,8 +23,10 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 from engines import REGISTRY
+from reference import Event, solve
 from reference.maps import REGION_NAMES, region
 
+from ..classic_law import classic_law_stops
 from ..engine_runs import seconds
 from ..files import atomic_write
 from . import decision
@@ -217,7 +219,9 @@ def _cell(best: dict[str, Any] | None, per_dt: pd.DataFrame, dts: Sequence[float
     return f'<td class="cell {css}">{head}<div class="chips">{chips}</div></td>'
 
 
-def _decision_matrix(judged: pd.DataFrame, suite: Suite) -> str:
+def _decision_matrix(
+    judged: pd.DataFrame, suite: Suite, classic_stops: dict[str, list[Event]]
+) -> str:
     """Scenario x engine variant: the cheapest passing run of the engine's paper-law mode,
     with one chip per dt for the best run there."""
     law = judged[judged["paper_law"]]
@@ -242,10 +246,18 @@ def _decision_matrix(judged: pd.DataFrame, suite: Suite) -> str:
             )
             for v in variants
         )
+        stops = len(classic_stops[spec.name])
+        flag = (
+            f'<br><small class="law" title="{stops} reversals of the exact solution need a '
+            "force to stick between F_k and F_s: the classic Coulomb law (Drake's) sticks "
+            f'there, the paper&#x27;s law reverses">⚑ {stops} classic-law stops</small>'
+            if stops
+            else ""
+        )
         rows.append(
             f'<tr><th class="scenario"><a href="#scenario-{html.escape(spec.name)}">'
             f"{html.escape(spec.name)}</a><br><small>region {code} · α {s.alpha:.3g} · "
-            f"Ω {s.Omega:.3g} · η {s.eta:.3g}</small></th>{cells}</tr>"
+            f"Ω {s.Omega:.3g} · η {s.eta:.3g}</small>{flag}</th>{cells}</tr>"
         )
     return (
         f'<table class="matrix"><thead><tr><th>scenario</th>{head}</tr></thead>'
@@ -254,7 +266,11 @@ def _decision_matrix(judged: pd.DataFrame, suite: Suite) -> str:
 
 
 def _first_screen(
-    judged: pd.DataFrame, suite: Suite, tolerance: float, main: decision.Ranking
+    judged: pd.DataFrame,
+    suite: Suite,
+    tolerance: float,
+    main: decision.Ranking,
+    classic_stops: dict[str, list[Event]],
 ) -> str:
     x_s = {spec.scenario.x_s for spec in suite.scenarios}
     stretch = f" ({1e3 * x_s.pop():.3g} mm here)" if len(x_s) == 1 else ""
@@ -283,7 +299,8 @@ def _first_screen(
     return (
         f'<section id="decision"><p class="lead">{len(judged)} engine runs; '
         f"{passing['scenario'].nunique()} of {len(suite.scenarios)} scenarios have an engine "
-        f"that passes with the paper's law. {explain}</p>{_decision_matrix(judged, suite)}"
+        f"that passes with the paper's law. {explain}</p>"
+        f"{_decision_matrix(judged, suite, classic_stops)}"
         f'<div class="first"><div class="chart">{_figure_html(chart) if chart else ""}</div>'
         f'<div class="ties">{why}</div></div></section>'
     )
@@ -330,8 +347,30 @@ def _si_values(spec: SuiteScenario) -> str:
     )
 
 
+def _classic_law_note(spec: SuiteScenario, stops: Sequence[Event]) -> str:
+    """Where the classic Coulomb law would stick and the paper's reverses, in words."""
+    if not stops:
+        return ""
+    s = spec.scenario
+    times = ", ".join(f"{e.t / s.period_n:.3g}" for e in stops[:6])
+    more = f" and {len(stops) - 6} more" if len(stops) > 6 else ""
+    return (
+        f'<p class="law">⚑ At {len(stops)} of the exact solution&#x27;s reversals (t / T_n = '
+        f"{times}{more}) the force to stick lies between F_k and F_s: the paper's law "
+        "(eq. 15) slides on, reversed; the classic Coulomb law, which grants μ_s at every stop "
+        "(Drake's Stribeck friction, or any velocity test), sticks. An engine with that law "
+        "departs from the reference here by the two laws' difference, not by its accuracy "
+        "(drake-continuous on the stick-slip case α 3, Ω 0.4: 0.156 x_s from the paper's "
+        "law, 1.0e-3 x_s from the classic one).</p>"
+    )
+
+
 def _scenario_html(
-    spec: SuiteScenario, judged: pd.DataFrame, figures: Sequence[Figure], tolerance: float
+    spec: SuiteScenario,
+    judged: pd.DataFrame,
+    figures: Sequence[Figure],
+    tolerance: float,
+    classic_stops: Sequence[Event],
 ) -> str:
     rows = judged[judged["scenario"] == spec.name]
     ordered = rows.assign(_broken=rows["status"] != "ok").sort_values(
@@ -340,7 +379,8 @@ def _scenario_html(
     ordered = ordered.assign(verdict=[_verdict(r) for r in ordered.to_dict("records")])
     parts = [
         f'<h3 id="scenario-{html.escape(spec.name)}">{html.escape(spec.name)}</h3>',
-        f'<p>{html.escape(spec.description)}</p><p class="si">{html.escape(_si_values(spec))}</p>',
+        f'<p>{html.escape(spec.description)}</p><p class="si">{html.escape(_si_values(spec))}</p>'
+        + _classic_law_note(spec, classic_stops),
         f"<details><summary>{len(rows)} runs, best first (sortable)</summary>"
         f"{_table(ordered, RUN_COLUMNS, css='runs')}</details>",
         *(_figure_html(f) for f in figures),
@@ -386,6 +426,7 @@ td.pass { background: #e3f4e1; } td.fail { background: #fbe3e0; } td.none { colo
 .chip.none { background: #bbb; }
 .ties { font-size: 13px; background: #fff8e1; padding: 0.4em 0.8em; max-width: 1500px; }
 .si { font-size: 13px; color: #333; }
+.law { color: #8a4b00; } p.law { font-size: 13px; max-width: 1300px; }
 details { margin: 0.4em 0; } summary { cursor: pointer; font-size: 13px; }
 figure { margin: 1em 0; }
 figcaption { font-size: 13px; color: #555; max-width: 1100px; }
@@ -449,12 +490,18 @@ def write_report(
     tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
     judged = decision.judge(results, tol)
     rankings = decision.rankings(judged)
+    classic_stops = {
+        spec.name: classic_law_stops(solve(spec.scenario, spec.t_end, x0=spec.x0_si, v0=spec.v0_si))
+        for spec in suite.scenarios
+    }
     best = decision.best_at_each_dt(judged[judged["paper_law"]]) if len(judged) else judged
     best = best.assign(verdict=[_verdict(r) for r in best.to_dict("records")])
     parts = [
         f"<h1>stickslip · {html.escape(suite.name)}: which engine and settings meet the "
         "tolerance, at what cost</h1>",
-        _first_screen(judged, suite, tol, rankings[0]) if rankings else "<p>No engine runs.</p>",
+        _first_screen(judged, suite, tol, rankings[0], classic_stops)
+        if rankings
+        else "<p>No engine runs.</p>",
         "<details><summary>The same in numbers: the best run of each scenario, engine and dt "
         "(sortable)</summary>",
         _table(best, BEST_COLUMNS),
@@ -470,7 +517,7 @@ def write_report(
         f"<p>Suite file: <code>{html.escape(suite.source)}</code>. "
         f"{html.escape(suite.description)}</p>",
         *(
-            _scenario_html(spec, judged, figures.get(spec.name, []), tol)
+            _scenario_html(spec, judged, figures.get(spec.name, []), tol, classic_stops[spec.name])
             for spec in suite.scenarios
         ),
         "<h2>The paper's figures, from the exact reference</h2>",
