@@ -1,5 +1,6 @@
 """Files and input errors at the edges: TOML inputs read with clear errors, output
-directories checked before work starts, outputs written atomically.
+directories checked before work starts (or, asked to, cleared of a previous run's
+outputs, and of nothing else), outputs written atomically.
 
 Every error a user can cause is an `InputError` (or its `OutputError`), with a one-line
 message; ``field`` names the argument it is about in the library's words (``"eta"``,
@@ -8,6 +9,7 @@ message; ``field`` names the argument it is about in the library's words (``"eta
 
 from __future__ import annotations
 
+import glob
 import os
 import tempfile
 import tomllib
@@ -15,7 +17,15 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["InputError", "OutputError", "atomic_write", "prepare_outputs", "read_toml"]
+__all__ = [
+    "InputError",
+    "OutputError",
+    "atomic_write",
+    "prepare_outputs",
+    "read_toml",
+    "remove_outputs",
+    "temporaries",
+]
 
 
 class InputError(ValueError):
@@ -53,14 +63,26 @@ def read_toml(path: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
         raise error(f"{path}: not valid TOML: {exc}") from None
 
 
-def prepare_outputs(directory: Path, paths: Iterable[Path]) -> None:
-    """Create ``directory`` and make sure it is writable and that no path of ``paths`` exists.
+def prepare_outputs(directory: Path, paths: Iterable[Path], *, force: bool = False) -> None:
+    """Create ``directory`` and make sure it is writable and that no path of ``paths``
+    exists -- or, with ``force``, remove those that do (`remove_outputs`).
+
+    Parameters
+    ----------
+    directory : Path
+        The output directory; created if needed.
+    paths : iterable of Path
+        The files the run will write there.
+    force : bool
+        Reuse a directory that already holds these outputs: remove them and their
+        temporary files, and nothing else.
 
     Raises
     ------
     OutputError
-        When the directory cannot be created or written, or an output file exists
-        (nothing is ever overwritten).
+        When the directory cannot be created or written, an output file exists and
+        ``force`` is False (nothing is ever overwritten unasked), or ``force`` cannot
+        remove one.
     """
     try:
         directory.mkdir(parents=True, exist_ok=True)
@@ -69,11 +91,48 @@ def prepare_outputs(directory: Path, paths: Iterable[Path]) -> None:
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
         raise OutputError(f"output directory {directory} is not writable ({reason})") from None
+    paths = list(paths)
+    if force:
+        remove_outputs(paths, within=directory)
+        return
     for path in paths:
         if path.exists():
             raise OutputError(
-                f"{path} already exists; remove it or choose another output directory"
+                f"{path} already exists; choose another output directory, or --force to "
+                "replace the outputs there"
             )
+
+
+def temporaries(path: Path) -> list[Path]:
+    """The temporary files a write of ``path`` may leave beside it when interrupted:
+    `atomic_write`'s ``.NAME.tmp`` and a recording's ``.NAME.<hex>.partial``."""
+    partial = path.parent.glob(f".{glob.escape(path.name)}.*.partial")
+    return [path.with_name(f".{path.name}.tmp"), *sorted(partial)]
+
+
+def remove_outputs(paths: Iterable[Path], *, within: Path) -> None:
+    """Remove the output files ``paths`` and their `temporaries`, then the directories
+    below ``within`` that this leaves empty; nothing else is touched.
+
+    Raises
+    ------
+    OutputError
+        When a file cannot be removed (e.g. a directory stands at an output's path).
+    """
+    parents: set[Path] = set()
+    for path in paths:
+        for file in (path, *temporaries(path)):
+            if not file.exists() and not file.is_symlink():
+                continue
+            try:
+                file.unlink()
+            except OSError as exc:
+                reason = exc.strerror or type(exc).__name__
+                raise OutputError(f"cannot remove the earlier output {file} ({reason})") from None
+        parents.update(p for p in path.parents if within in p.parents)
+    for parent in sorted(parents, key=lambda p: len(p.parts), reverse=True):
+        if parent.is_dir() and not any(parent.iterdir()):
+            parent.rmdir()
 
 
 def atomic_write(path: Path, write: Callable[[Path], object]) -> Path:

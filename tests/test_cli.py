@@ -198,15 +198,43 @@ def test_solve_does_not_overwrite(tmp_path: Path) -> None:
     assert (tmp_path / "reference.png").read_bytes() == b"mine"
 
 
-def test_help_keeps_the_units() -> None:
+#: What each command's --help must say: every quantity with its unit, defaults explained.
+HELP = {
+    "compare": (
+        "Plate amplitude A [m]", "alpha = A / x_s", "Plate frequency f [Hz]",
+        "Omega = 2 pi f / omega", "Kinetic friction coefficient mu_k", "Block mass m [kg]",
+        "(default: the paper's wiper blade, 4.7e-4 kg)", "Spring stiffness k [N/m]",
+        "(default: the paper's wiper blade, 200 N/m)", "Normal load P besides the weight",
+        "[N] (default: the paper's wiper blade, 0.7 N)", "Engine step [s]",
+        "Initial position [x_s]", "Initial velocity [x_s omega", "[plate periods",
+        "but drake-continuous", "--force",
+    ),
+    "solve": ("Plate amplitude A [m]", "Plate frequency f [Hz]", "Block mass m [kg]", "--force"),
+    "sweep": (
+        "Engine step [s]", "Grid of alpha = A / x_s [x_s]", "[surface periods]",
+        "every cell is the paper's wiper blade", "(default: tuned)", "--force",
+    ),
+    "suite": ("Suite TOML file (default: the shipped suite)", "thresholds.example.toml"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("command", sorted(HELP))
+def test_help_gives_every_unit_and_default(command: str) -> None:
     """Units in brackets are text, not markup: "[s]" and "[x_s]" stay in --help."""
-    for command, units in (("compare", ("Engine step [s]", "Initial position [x_s]")),
-                           ("sweep", ("Engine step [s]",))):  # fmt: skip
-        code, out, _ = invoke(command, "--help")
-        assert code == 0
-        flat = " ".join(out.split())
-        for unit in units:
-            assert unit in flat, (command, unit)
+    code, out, _ = invoke(command, "--help")
+    assert code == 0
+    flat = " ".join(out.split())
+    for text in HELP[command]:
+        assert text in flat, (command, text)
+
+
+def test_command_list_keeps_whole_sentences() -> None:
+    """At 80 columns no command of the list is cut mid-sentence ("... on Dask: the...")."""
+    result = CliRunner().invoke(app, ["--help"], env={"COLUMNS": "80"})
+    lines = {line.split()[0]: line for line in result.stdout.splitlines() if line[:2] == "  "}
+    for command in ("compare", "solve", "sweep"):
+        assert not lines[command].endswith("..."), lines[command]
+        assert lines[command].endswith("."), lines[command]
 
 
 def test_view_missing_recording(tmp_path: Path) -> None:

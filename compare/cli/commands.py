@@ -8,6 +8,7 @@ finished so far stay in ``results.parquet``).
 from __future__ import annotations
 
 import base64
+import os
 import socket
 import subprocess
 import sys
@@ -17,17 +18,25 @@ from typing import Annotated, Any, NoReturn
 import pandas as pd
 import typer
 
-from reference import solve
+from reference import REFERENCE, solve
+from reference.scenario import WIPER
 
 from ..atlas.cells import INITIAL_STATES, Axis
 from ..atlas.outputs import write_outputs
-from ..atlas.sweep import CELLS_DIR, Sweep, run_sweep
+from ..atlas.sweep import CELLS_DIR, SPEC_NAME, Sweep, run_sweep
+from ..cost import (
+    SECONDS_PER_SIMULATED_SECOND,
+    describe,
+    estimate_seconds,
+    suite_runs,
+    sweep_runs,
+)
 from ..engine_runs import EngineRun, expand, installed_engines
-from ..files import InputError, prepare_outputs
+from ..files import InputError, prepare_outputs, remove_outputs
 from ..suite import report
 from ..suite.recording import write_recording
 from ..suite.run import Outputs, horizon, run_suite, time_grid
-from ..suite.suite_file import Suite, default_suite_path, load_suite, parse_suite
+from ..suite.suite_file import Suite, default_suite_path, load_suite, scenario_suite
 from ..suite.thresholds import Check, load_thresholds, violations
 from .render import (
     SuiteBar,
@@ -63,6 +72,15 @@ FLAGS = {
     "alpha": "--alpha",
     "Omega": "--omega",
     "eta": "--eta",
+    "amplitude": "--amplitude",
+    "frequency": "--frequency",
+    "mu_k": "--mu-k",
+    "mass": "--mass",
+    "stiffness": "--stiffness",
+    "mu_s": "--mu-s",
+    "load": "--load",
+    "x0": "--x0",
+    "v0": "--v0",
     "periods": "--periods",
     "dt": "--dt",
     "engines": "--engines",
@@ -97,13 +115,15 @@ def _engines(value: str | None) -> list[str] | None:
     return None if value is None else [n.strip() for n in value.split(",") if n.strip()]
 
 
-def _run(suite: Suite, engines: str | None, out: Path, fail_on: Path | None) -> None:
+def _run(
+    suite: Suite, engines: str | None, out: Path, fail_on: Path | None, *, force: bool = False
+) -> None:
     """Run ``suite`` into ``out``, print the ranking, and exit with the right status."""
     try:
         checks: tuple[Check, ...] = () if fail_on is None else load_thresholds(fail_on)
         bar = SuiteBar()
         try:
-            done = run_suite(suite, out, engines=_engines(engines), progress=bar)
+            done = run_suite(suite, out, engines=_engines(engines), progress=bar, force=force)
         finally:
             bar.stop()
     except InputError as exc:
@@ -128,16 +148,30 @@ def _run(suite: Suite, engines: str | None, out: Path, fail_on: Path | None) -> 
 
 
 def _one_scenario(name: str, fields: dict[str, Any]) -> Suite:
+    """The scenario of a command's flags (those given; a suite file's field names), each
+    quantity one way; bad input exits 2 with a line naming the flags."""
     given = {k: v for k, v in fields.items() if v is not None}
     try:
-        return parse_suite(
-            {"name": name, "scenario": [{"name": name, **given}]}, source="command line"
-        )
+        return scenario_suite(name, given, spell=lambda field: FLAGS.get(field, field))
     except InputError as exc:
-        _fail_input(exc)
+        _fail(str(exc))
 
 
 # --- commands ------------------------------------------------------------------------------
+
+
+def _wiper(key: str, unit: str = "") -> str:
+    """The help's note on a default: the paper's wiper blade (section 5), ``4.7e-4 kg``."""
+    value = WIPER[key]
+    if value >= 1e-2:
+        return f"(default: the paper's wiper blade, {value:g}{unit})"
+    mantissa, exponent = f"{value:.2e}".split("e")
+    return f"(default: the paper's wiper blade, {mantissa.rstrip('0.')}e{int(exponent)}{unit})"
+
+
+#: The engine variant `compare` leaves out unless named: it is the costliest by far.
+CONTINUOUS = "drake-continuous"
+_DRAKE_COST = SECONDS_PER_SIMULATED_SECOND[CONTINUOUS, "tuned"]
 
 SuiteOpt = Annotated[
     Path | None, typer.Option("--suite", help="Suite TOML file (default: the shipped suite).")
@@ -146,16 +180,102 @@ EnginesOpt = Annotated[
     str | None,
     typer.Option("--engines", help="Comma-separated engine variants (default: all installed)."),
 ]
+CompareEnginesOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--engines",
+        help=f"Comma-separated engine variants (default: every installed one but "
+        f"{CONTINUOUS}, whose tuned profile costs ~{_DRAKE_COST:.0f} s of compute per "
+        "simulated second; name it here to run it).",
+    ),
+]
 FailOnOpt = Annotated[
     Path | None,
-    typer.Option("--fail-on", help="Threshold TOML; exit 1 when a run exceeds a bound."),
+    typer.Option(
+        "--fail-on",
+        help="Threshold TOML of [[check]] bounds (example: the shipped "
+        "compare/suite/thresholds.example.toml); exit 1 when a run exceeds one.",
+    ),
 ]
-AlphaOpt = Annotated[float, typer.Option("--alpha", help="Plate amplitude A / x_s.")]
-OmegaOpt = Annotated[float, typer.Option("--omega", help="Frequency ratio omega_b / omega.")]
-EtaOpt = Annotated[float, typer.Option("--eta", help="Friction ratio mu_k / mu_s, in [0, 1].")]
-PeriodsOpt = Annotated[float, typer.Option("--periods", help="Duration in plate periods.")]
-X0Opt = Annotated[float | None, typer.Option("--x0", help="Initial position [x_s].")]
-V0Opt = Annotated[float | None, typer.Option("--v0", help="Initial velocity [x_s omega].")]
+ForceOpt = Annotated[
+    bool,
+    typer.Option(
+        "--force",
+        help="Reuse an output directory: replace the outputs an earlier run wrote there "
+        "(only those; other files stay).",
+    ),
+]
+AlphaOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--alpha",
+        help="Plate amplitude in units of x_s: alpha = A / x_s with x_s = mu_s (m g + P) / k "
+        "[x_s]; or --amplitude.",
+    ),
+]
+AmplitudeOpt = Annotated[
+    float | None, typer.Option("--amplitude", help="Plate amplitude A [m]; or --alpha.")
+]
+OmegaOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--omega",
+        help="Plate frequency over the natural one, Omega = 2 pi f / omega with omega = "
+        "sqrt(k/m) [dimensionless]; or --frequency.",
+    ),
+]
+FrequencyOpt = Annotated[
+    float | None, typer.Option("--frequency", help="Plate frequency f [Hz]; or --omega.")
+]
+EtaOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--eta", help="Friction ratio eta = mu_k / mu_s, in [0, 1] [dimensionless]; or --mu-k."
+    ),
+]
+MuKOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--mu-k", help="Kinetic friction coefficient mu_k <= mu_s [dimensionless]; or --eta."
+    ),
+]
+MassOpt = Annotated[
+    float | None, typer.Option("--mass", help=f"Block mass m [kg] {_wiper('mass', ' kg')}.")
+]
+StiffnessOpt = Annotated[
+    float | None,
+    typer.Option("--stiffness", help=f"Spring stiffness k [N/m] {_wiper('stiffness', ' N/m')}."),
+]
+MuSOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--mu-s", help=f"Static friction coefficient mu_s [dimensionless] {_wiper('mu_s')}."
+    ),
+]
+LoadOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--load",
+        help=f"Normal load P besides the weight, N = m g + P [N] {_wiper('load', ' N')}.",
+    ),
+]
+PeriodsOpt = Annotated[
+    float, typer.Option("--periods", help="Duration [plate periods, 2 pi / omega_b].")
+]
+X0Opt = Annotated[
+    float | None,
+    typer.Option(
+        "--x0", help="Initial position [x_s] (default: relative rest on the plate, x_b(0))."
+    ),
+]
+V0Opt = Annotated[
+    float | None,
+    typer.Option(
+        "--v0",
+        help="Initial velocity [x_s omega, omega = sqrt(k/m)] (default: relative rest on "
+        "the plate, x_b'(0)).",
+    ),
+]
 
 
 @app.command("suite")
@@ -164,56 +284,90 @@ def suite_command(
     engines: EnginesOpt = None,
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("stickslip-out"),
     fail_on: FailOnOpt = None,
+    force: ForceOpt = False,
 ) -> None:
     """Run every scenario of a suite on the engines; write results, report, recordings."""
     try:
         chosen = load_suite(suite if suite is not None else default_suite_path())
     except InputError as exc:
         _fail_input(exc)
-    _run(chosen, engines, out, fail_on)
+    _run(chosen, engines, out, fail_on, force=force)
 
 
-@app.command("compare")
+@app.command("compare", short_help="Every engine on one scenario, side by side.")
 def compare_command(
-    alpha: AlphaOpt,
-    omega: OmegaOpt,
-    eta: EtaOpt,
     out: Annotated[Path, typer.Option("--out", help="Output directory.")],
+    amplitude: AmplitudeOpt = None,
+    alpha: AlphaOpt = None,
+    frequency: FrequencyOpt = None,
+    omega: OmegaOpt = None,
+    mu_k: MuKOpt = None,
+    eta: EtaOpt = None,
+    mass: MassOpt = None,
+    stiffness: StiffnessOpt = None,
+    mu_s: MuSOpt = None,
+    load: LoadOpt = None,
     periods: PeriodsOpt = 10.0,
     dt: Annotated[
-        list[float] | None, typer.Option("--dt", help="Engine step [s]; repeat for several.")
+        list[float] | None,
+        typer.Option("--dt", help="Engine step [s]; repeat for several (default: 1e-5 s)."),
     ] = None,
-    engines: EnginesOpt = None,
     x0: X0Opt = None,
     v0: V0Opt = None,
-    mass: Annotated[float | None, typer.Option(help="Block mass [kg] (wiper).")] = None,
-    stiffness: Annotated[float | None, typer.Option(help="Spring [N/m] (wiper).")] = None,
-    mu_s: Annotated[float | None, typer.Option("--mu-s", help="Static mu (wiper).")] = None,
-    load: Annotated[float | None, typer.Option(help="Normal load P [N] (wiper).")] = None,
+    engines: CompareEnginesOpt = None,
     fail_on: FailOnOpt = None,
+    force: ForceOpt = False,
 ) -> None:
-    """One scenario, every engine side by side: the same outputs as the suite."""
-    fields = {
-        "alpha": alpha,
-        "Omega": omega,
-        "eta": eta,
-        "periods": periods,
-        "dt": dt,
-        "x0": x0,
-        "v0": v0,
-        "mass": mass,
-        "stiffness": stiffness,
-        "mu_s": mu_s,
-        "load": load,
-    }
-    _run(_one_scenario("compare", fields), engines, out, fail_on)
+    """Every engine on one scenario, side by side: the same outputs as the suite.
+
+    The system is given in SI units (--amplitude, --frequency, --mu-k) or by the paper's
+    groups (--alpha, --omega, --eta), one way per quantity; block, spring, mu_s and load
+    default to the paper's wiper blade.
+    """
+    fields = _fields(
+        amplitude=amplitude, alpha=alpha, frequency=frequency, omega=omega, mu_k=mu_k,
+        eta=eta, mass=mass, stiffness=stiffness, mu_s=mu_s, load=load, periods=periods,
+        dt=dt, x0=x0, v0=v0,
+    )  # fmt: skip
+    suite = _one_scenario("compare", fields)
+    engines = _compare_engines(engines, suite)
+    _run(suite, engines, out, fail_on, force=force)
 
 
-@app.command("solve")
+def _fields(**values: Any) -> dict[str, Any]:
+    """The command's values under the suite file's field names (``--omega`` is Omega)."""
+    return {("Omega" if key == "omega" else key): value for key, value in values.items()}
+
+
+def _compare_engines(engines: str | None, suite: Suite) -> str | None:
+    """``--engines`` as given; by default every installed variant but `CONTINUOUS`, with a
+    note of what it would have cost on this scenario."""
+    if engines is not None:
+        return engines
+    chosen = installed_engines()
+    if CONTINUOUS not in chosen:
+        return None
+    cost = estimate_seconds(suite_runs(suite, [CONTINUOUS]))
+    typer.echo(
+        f"note: {CONTINUOUS} left out (~{_DRAKE_COST:.0f} s of compute per simulated "
+        f"second, tuned: {describe(cost)} for its runs here); name it in --engines to run it",
+        err=True,
+    )
+    return ",".join(n for n in chosen if n != CONTINUOUS)
+
+
+@app.command("solve", short_help="The exact reference of one scenario.")
 def solve_command(
-    alpha: AlphaOpt,
-    omega: OmegaOpt,
-    eta: EtaOpt,
+    amplitude: AmplitudeOpt = None,
+    alpha: AlphaOpt = None,
+    frequency: FrequencyOpt = None,
+    omega: OmegaOpt = None,
+    mu_k: MuKOpt = None,
+    eta: EtaOpt = None,
+    mass: MassOpt = None,
+    stiffness: StiffnessOpt = None,
+    mu_s: MuSOpt = None,
+    load: LoadOpt = None,
     periods: PeriodsOpt = 1.0,
     x0: X0Opt = None,
     v0: V0Opt = None,
@@ -221,14 +375,18 @@ def solve_command(
         Path | None,
         typer.Option("--out", help="Write reference.png and reference.rrd into this directory."),
     ] = None,
+    force: ForceOpt = False,
     max_events: Annotated[int, typer.Option(help="Event rows to print.")] = 40,
 ) -> None:
-    """The exact reference alone: its events, and optionally a figure and a recording."""
-    spec = _one_scenario(
-        "reference",
-        {"alpha": alpha, "Omega": omega, "eta": eta, "periods": periods, "x0": x0, "v0": v0},
-    ).scenarios[0]
-    png, rrd = (None, None) if out is None else _solve_outputs(out)
+    """The exact reference of one scenario: its events, and optionally a figure and a
+    recording. The system is given as for compare (SI units or the paper's groups)."""
+    fields = _fields(
+        amplitude=amplitude, alpha=alpha, frequency=frequency, omega=omega, mu_k=mu_k,
+        eta=eta, mass=mass, stiffness=stiffness, mu_s=mu_s, load=load, periods=periods,
+        x0=x0, v0=v0,
+    )  # fmt: skip
+    spec = _one_scenario("reference", fields).scenarios[0]
+    png, rrd = (None, None) if out is None else _solve_outputs(out, force=force)
     sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
     print_events(spec, sol.events, max_events)
     if png is not None and rrd is not None:
@@ -239,10 +397,11 @@ def solve_command(
         out_console.print(f"figure: {png}\nrecording: {rrd}")
 
 
-def _solve_outputs(out: Path) -> tuple[Path, Path]:
+def _solve_outputs(out: Path, *, force: bool) -> tuple[Path, Path]:
+    """The figure and recording paths in ``out``, checked (or, with ``force``, cleared)."""
     png, rrd = out / "reference.png", out / "reference.rrd"
     try:
-        prepare_outputs(out, (png, rrd))
+        prepare_outputs(out, (png, rrd), force=force)
     except InputError as exc:
         _fail_input(exc)
     return png, rrd
@@ -263,49 +422,114 @@ def _sweep_engines(
     return tuple(runs)
 
 
-@app.command("sweep")
+def _earlier_sweep(out: Path) -> list[Path]:
+    """What an earlier sweep wrote in ``out``: its rows (and their temporaries),
+    ``sweep.json``, ``summary.json``, ``agreement.png`` and one ``atlas-<source>.png``
+    per source of its rows."""
+    cells = out / CELLS_DIR
+    sources = {REFERENCE, *(d.name.removeprefix("source=") for d in cells.glob("source=*"))}
+    rows = [*cells.glob("source=*/*.parquet"), *cells.glob("source=*/.*.parquet.tmp")]
+    named = [SPEC_NAME, "summary.json", "agreement.png", *(f"atlas-{s}.png" for s in sources)]
+    return [*rows, *(out / name for name in sorted(named))]
+
+
+def _note_sweep_cost(
+    sweep: Sweep, out: Path, *, workers: int | None, scheduler: str | None
+) -> None:
+    """Print the estimated engine time of the sweep's tasks not yet on disk in ``out``
+    (`compare.cost`), shared by ``workers`` local processes (default: one per core) or by
+    the workers of an external ``scheduler``, whose number is not known here."""
+    pending = [task for task in sweep.tasks() if not task.path(out).exists()]
+    runs = sweep_runs(sweep, pending)
+    if not runs:
+        return
+    seconds = estimate_seconds(runs)
+    if scheduler is not None:
+        cost = f"{describe(seconds)}, shared by the scheduler's workers"
+    else:
+        n = workers if workers is not None and workers > 0 else os.cpu_count() or 1
+        cost = describe(seconds / n, workers=n)
+    typer.echo(f"note: {len(runs)} engine runs, {cost}", err=True)
+
+
+@app.command("sweep", short_help="Regime atlas over (Omega, alpha) at one eta.")
 def sweep_command(
-    eta: EtaOpt,
-    omega: Annotated[str, typer.Option("--omega", help="Omega grid START:STOP:COUNT.")],
-    alpha: Annotated[str, typer.Option("--alpha", help="alpha grid START:STOP:COUNT.")],
+    eta: Annotated[
+        float,
+        typer.Option(
+            "--eta",
+            help="Friction ratio eta = mu_k / mu_s, in [0, 1] [dimensionless]; every cell is "
+            "the paper's wiper blade (m = 4.7e-4 kg, k = 200 N/m, mu_s = 0.6, P = 0.7 N).",
+        ),
+    ],
+    omega: Annotated[
+        str,
+        typer.Option(
+            "--omega",
+            help="Grid of Omega = omega_b / omega [dimensionless], START:STOP:COUNT.",
+        ),
+    ],
+    alpha: Annotated[
+        str,
+        typer.Option("--alpha", help="Grid of alpha = A / x_s [x_s], START:STOP:COUNT."),
+    ],
     out: Annotated[Path, typer.Option("--out", help="Output directory.")],
-    log_omega: Annotated[bool, typer.Option("--log-omega", help="Log-spaced Omega.")] = False,
-    log_alpha: Annotated[bool, typer.Option("--log-alpha", help="Log-spaced alpha.")] = False,
+    log_omega: Annotated[
+        bool, typer.Option("--log-omega", help="Space the Omega grid logarithmically.")
+    ] = False,
+    log_alpha: Annotated[
+        bool, typer.Option("--log-alpha", help="Space the alpha grid logarithmically.")
+    ] = False,
     engines: Annotated[
         str | None,
         typer.Option(
-            "--engines", help="Comma-separated engine variants (default: reference only)."
+            "--engines",
+            help="Comma-separated engine variants (default: the exact reference only); the "
+            "estimated engine time is printed before the sweep starts.",
         ),
     ] = None,
     friction: Annotated[
         list[str] | None,
         typer.Option(
-            "--friction", help="Engine friction mode; repeatable (default: native, else switch)."
+            "--friction",
+            help="Engine friction mode; repeatable (default: the engine's own mu_s != mu_k "
+            "where it has one, else the switch emulation).",
         ),
     ] = None,
     profile: Annotated[
-        list[str] | None, typer.Option("--profile", help="Engine profile; repeatable.")
+        list[str] | None,
+        typer.Option("--profile", help="Engine profile; repeatable (default: tuned)."),
     ] = None,
     dt: Annotated[
-        list[float] | None, typer.Option("--dt", help="Engine step [s]; repeatable.")
+        list[float] | None,
+        typer.Option("--dt", help="Engine step [s]; repeatable (default: 1e-5 s)."),
     ] = None,
-    periods: Annotated[int, typer.Option("--periods", help="Surface periods at most.")] = 50,
+    periods: Annotated[
+        int, typer.Option("--periods", help="Duration at most [surface periods].")
+    ] = 50,
     states: Annotated[
         str | None,
-        typer.Option("--states", help=f"Initial states (default all: {','.join(INITIAL_STATES)})."),
+        typer.Option(
+            "--states",
+            help=f"Initial states, comma-separated (default: all of {', '.join(INITIAL_STATES)}).",
+        ),
     ] = None,
     scheduler: Annotated[
         str | None, typer.Option("--scheduler", help="Dask scheduler address tcp://host:port.")
     ] = None,
     workers: Annotated[
-        int | None, typer.Option("--workers", help="LocalCluster processes (default: cores).")
+        int | None,
+        typer.Option("--workers", help="LocalCluster processes (default: one per core)."),
     ] = None,
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue the sweep in --out; skip finished cells.")
     ] = False,
+    force: ForceOpt = False,
 ) -> None:
     """Regime atlas over (Omega, alpha) at one eta, on Dask: the exact reference, and the
     named engines against it; rows, summary.json and figures in --out."""
+    if force and resume:
+        _fail("--force replaces the sweep in --out and --resume continues it; give one")
     try:
         sweep = Sweep(
             eta=eta,
@@ -315,6 +539,10 @@ def sweep_command(
             periods=periods,
             states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
         )
+        sweep.validate()
+        if force:
+            remove_outputs(_earlier_sweep(out), within=out)
+        _note_sweep_cost(sweep, out, workers=workers, scheduler=scheduler)
         bar = SweepBar()
         try:
             rows = run_sweep(sweep, out, scheduler=scheduler, resume=resume, workers=workers,

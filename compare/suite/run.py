@@ -85,9 +85,11 @@ class Outputs:
         recordings = {sc.name: d / f"{sc.name}.rrd" for sc in suite.scenarios}
         return cls(d, d / RESULTS_NAME, d / REPORT_NAME, recordings)
 
-    def prepare(self) -> None:
-        """Create the directory; check it is writable and holds none of the outputs."""
-        prepare_outputs(self.directory, (self.results, self.report, *self.recordings.values()))
+    def prepare(self, *, force: bool = False) -> None:
+        """Create the directory; check it is writable and holds none of the outputs -- or,
+        with ``force``, remove those it holds (and only those: `prepare_outputs`)."""
+        paths = (self.results, self.report, *self.recordings.values())
+        prepare_outputs(self.directory, paths, force=force)
 
 
 class ResultsFile:
@@ -134,6 +136,7 @@ def run_suite(
     *,
     engines: Sequence[str] | None = None,
     progress: Progress | None = None,
+    force: bool = False,
 ) -> SuiteRun:
     """Run ``suite`` and write ``results.parquet``, one ``.rrd`` per scenario, ``report.html``.
 
@@ -153,6 +156,9 @@ def run_suite(
         Receives the plan size, each step as it starts and each row once it is on disk.
         An exception it raises (e.g. KeyboardInterrupt) stops the suite; the rows
         finished so far stay in ``results.parquet``.
+    force : bool
+        Reuse an output directory that holds a previous run's outputs: remove them (only
+        the files this suite writes, and their temporaries) before starting.
 
     Raises
     ------
@@ -160,16 +166,17 @@ def run_suite(
         For an unknown or uninstalled engine (``field = "engines"``), or a scenario's dt
         above an engine's bound (``field = "dt"``).
     OutputError
-        When the output directory cannot be written or already holds an output.
+        When the output directory cannot be written or (without ``force``) already holds
+        an output.
     """
     progress = progress or _Silent()
     chosen = installed_engines(engines)
     outputs = Outputs.for_suite(suite, out_dir)
-    outputs.prepare()
     plans = [(spec, plan(spec, chosen)) for spec in suite.scenarios]
     for spec, jobs in plans:
         for job in jobs:
             job.validate(spec.scenario)
+    outputs.prepare(force=force)  # after every check: bad input leaves earlier outputs
     progress.start(sum(len(jobs) for _, jobs in plans))
     table = ResultsFile(outputs.results)
     figures: dict[str, list[report.Figure]] = {}

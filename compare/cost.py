@@ -1,0 +1,237 @@
+"""What engine runs will cost in wall time, said before they start.
+
+A fixed-step engine costs per step: ``ceil(t_end / dt)`` steps at the variant's measured
+rate, plus the start of a run (building the model). ``drake-continuous`` is different: its
+error-controlled integrator picks its own steps from the dynamics (short ones in the stiff
+Stribeck regime of a stick), so the number of steps is not ``t_end / dt`` and its cost is
+measured per *simulated second* instead, on a stick-slip motion over one whole surface
+period. The figures are medians of this machine; a loaded or faster machine scales them
+all, and a motion with longer sticks than the measured case costs ``drake-continuous``
+more (see `SECONDS_PER_SIMULATED_SECOND`).
+
+The constants below were measured by ``python -m compare.cost`` (`measure`), which prints
+them in this module's format; rerun it after changing an adapter or the machine.
+
+Examples
+--------
+>>> from compare.engine_runs import EngineRun
+>>> seconds = estimate_seconds([(EngineRun("pymunk", "switch"), 0.1)])
+>>> 0 < seconds < 1
+True
+>>> describe(190.0, workers=2)
+'about 3 min on 2 workers'
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Iterable, Sequence
+
+from engines import PROFILES, REGISTRY
+from reference import Scenario
+
+from .atlas.cells import initial_state
+from .atlas.sweep import Sweep, Task
+from .engine_runs import EngineRun, installed_engines
+from .suite.run import plan
+from .suite.suite_file import Suite, default_suite_path, load_suite
+
+__all__ = [
+    "ADAPTIVE",
+    "MEASURED",
+    "SECONDS_PER_SIMULATED_SECOND",
+    "START_SECONDS",
+    "STEPS_PER_SECOND",
+    "describe",
+    "estimate_seconds",
+    "measure",
+    "run_seconds",
+    "suite_runs",
+    "sweep_runs",
+]
+
+#: When, where and how the constants were measured.
+MEASURED = (
+    "2026-12-15, `python -m compare.cost` on the project's shared 2-core machine "
+    "(median of 3 repeats; dt = 1e-5 s; the default suite's stick-slip scenario, "
+    "alpha = 3, Omega = 0.4, eta = 2/3)"
+)
+
+#: Variants whose integrator chooses its own steps: their cost is per simulated second.
+ADAPTIVE = frozenset({"drake-continuous"})
+
+#: Steps per second through the adapter (state sampled every step), per (variant,
+#: profile), pooled over every friction mode of the variant: 1800 steps, the time of a
+#: 2000-step run less that of a 200-step run (so the model's build is not in it).
+STEPS_PER_SECOND: dict[tuple[str, str], float] = {
+    ("mujoco-joint", "default"): 2.96e5,
+    ("mujoco-joint", "tuned"): 2.91e5,
+    ("mujoco-contact", "default"): 2.27e5,
+    ("mujoco-contact", "tuned"): 2.58e5,
+    ("pymunk", "default"): 3.44e5,
+    ("pymunk", "tuned"): 3.37e5,
+    ("pybullet", "default"): 2.58e4,
+    ("pybullet", "tuned"): 2.45e4,
+    ("dart", "default"): 7.73e4,
+    ("dart", "tuned"): 8.05e4,
+    ("drake-discrete", "default"): 6.42e3,
+    ("drake-discrete", "tuned"): 2.89e4,
+}
+
+#: Seconds a run of the variant takes besides its steps (building the model, the first
+#: state): a 200-step run less 200 steps at the variant's rate, over both profiles (0 for
+#: the time-adaptive variants, whose start is in their per-second figure).
+START_SECONDS: dict[str, float] = {
+    "mujoco-joint": 0.0015,
+    "mujoco-contact": 0.0042,
+    "pymunk": 0.00016,
+    "pybullet": 0.0034,
+    "dart": 0.00041,
+    "drake-continuous": 0.0,
+    "drake-discrete": 0.025,
+}
+
+#: Wall seconds per simulated second of the time-adaptive variants, per profile, over one
+#: surface period (24 ms) of the stick-slip scenario at dt = 1e-5 s, pooled over the
+#: friction modes. A long stick costs more than a slide (the README reports ~600 s/s for
+#: the tuned profile on the native-stick-slip case); a coarser dt costs less, fewer
+#: samples and a softer plate servo (195 s/s there at dt = 3e-4 s), so at coarse steps
+#: the estimate is an upper bound.
+SECONDS_PER_SIMULATED_SECOND: dict[tuple[str, str], float] = {
+    ("drake-continuous", "default"): 27.0,
+    ("drake-continuous", "tuned"): 483.0,
+}
+
+
+def run_seconds(run: EngineRun, t_end: float) -> float:
+    """Estimated wall seconds of one engine run from t = 0 to ``t_end`` [s].
+
+    Raises
+    ------
+    KeyError
+        For a variant or profile that was never measured (rerun `measure`).
+    """
+    start = START_SECONDS[run.variant]
+    if run.variant in ADAPTIVE:
+        return start + t_end * SECONDS_PER_SIMULATED_SECOND[run.variant, run.profile]
+    steps = math.ceil(t_end / run.dt - 1e-9)
+    return start + steps / STEPS_PER_SECOND[run.variant, run.profile]
+
+
+def estimate_seconds(runs: Iterable[tuple[EngineRun, float]], *, workers: int = 1) -> float:
+    """Estimated wall seconds of the engine runs ``runs``, each an (EngineRun, t_end [s])
+    pair, shared evenly by ``workers`` parallel processes.
+
+    Only the engines' time: the metrics, recordings and report of a suite add a few
+    seconds, the reference solves less (they are exact and fast).
+    """
+    return sum(run_seconds(run, t_end) for run, t_end in runs) / max(workers, 1)
+
+
+def suite_runs(suite: Suite, engines: Sequence[str] | None = None) -> list[tuple[EngineRun, float]]:
+    """Every engine run of ``suite`` on ``engines`` (default: every installed variant) with
+    its t_end, as the suite runner plans them (`compare.suite.run.plan`).
+
+    Raises
+    ------
+    InputError
+        For an unknown or uninstalled engine (``field = "engines"``).
+    """
+    chosen = installed_engines(engines)
+    return [(job, spec.t_end) for spec in suite.scenarios for job in plan(spec, chosen)]
+
+
+def sweep_runs(sweep: Sweep, tasks: Iterable[Task] | None = None) -> list[tuple[EngineRun, float]]:
+    """The engine runs of ``sweep``'s engine ``tasks`` (default: all of them) with their
+    t_end: every initial state that exists in a cell, ``periods`` surface periods each."""
+    runs = []
+    for task in sweep.tasks() if tasks is None else tasks:
+        if task.engine is None:
+            continue
+        for _, _, omega, alpha in task.cells:
+            scenario = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=sweep.eta)
+            states = [s for s in sweep.states if initial_state(scenario, s) is not None]
+            runs += [(task.engine, sweep.periods * scenario.period_b)] * len(states)
+    return runs
+
+
+def describe(seconds: float, *, workers: int = 1) -> str:
+    """An estimate in words: ``about 40 s on 1 worker``, ``about 3 min on 2 workers``.
+
+    >>> describe(0.2), describe(44.0), describe(9000.0, workers=16)
+    ('under a second on 1 worker', 'about 44 s on 1 worker', 'about 2.5 h on 16 workers')
+    """
+    on = f"on {workers} worker" + ("s" if workers != 1 else "")
+    if seconds < 1:
+        return f"under a second {on}"
+    if seconds < 100:
+        return f"about {seconds:.0f} s {on}"
+    if seconds < 100 * 60:
+        return f"about {seconds / 60:.0f} min {on}"
+    return f"about {seconds / 3600:.2g} h {on}"
+
+
+# --- measuring the constants ----------------------------------------------------------------
+
+
+def measure(
+    variants: Sequence[str] | None = None, *, repeats: int = 3, dt: float = 1e-5
+) -> tuple[dict[tuple[str, str], float], dict[str, float], dict[tuple[str, str], float]]:
+    """Measure `STEPS_PER_SECOND`, `START_SECONDS` and `SECONDS_PER_SIMULATED_SECOND` on
+    this machine for the installed ``variants`` (default: all), medians of ``repeats``.
+
+    Returns
+    -------
+    steps_per_second, start_seconds, seconds_per_simulated_second : dict
+        In the format of the constants.
+    """
+    spec = next(s for s in load_suite(default_suite_path()).scenarios if s.name == "stick-slip")
+    scenario = spec.scenario
+    rates: dict[tuple[str, str], float] = {}
+    starts: dict[str, float] = {}
+    per_second: dict[tuple[str, str], float] = {}
+
+    def wall(run: EngineRun, steps: int) -> float:
+        """The median wall time of ``steps`` steps of ``run`` (the engine's own clock)."""
+        times = [run.simulate(scenario, t_end=steps * dt).run.wall_time for _ in range(repeats)]
+        return statistics.median(times)
+
+    for variant in installed_engines(variants):
+        modes = REGISTRY[variant].capabilities.friction_modes
+        wall(EngineRun(variant, modes[0], PROFILES[0], dt), 10)  # imports, JIT, caches
+        start = []
+        for profile in PROFILES:
+            runs = [EngineRun(variant, mode, profile, dt) for mode in modes]
+            if variant in ADAPTIVE:
+                period = math.ceil(scenario.period_b / dt)
+                total = sum(wall(run, period) for run in runs)
+                per_second[variant, profile] = total / (len(runs) * period * dt)
+                continue
+            short = sum(wall(run, 200) for run in runs)
+            long = sum(wall(run, 2000) for run in runs)
+            rates[variant, profile] = len(runs) * 1800 / (long - short)
+            start.append((short - len(runs) * 200 / rates[variant, profile]) / len(runs))
+        starts[variant] = max(statistics.mean(start), 0.0) if start else 0.0
+    return rates, starts, per_second
+
+
+def main() -> None:
+    """Print freshly measured constants in this module's format."""
+    rates, starts, per_second = measure()
+    print(f"# measured {time.strftime('%Y-%m-%d')}")
+    print("STEPS_PER_SECOND = {")
+    for key, value in rates.items():
+        print(f"    {key!r}: {value:.3g},")
+    print("}\nSTART_SECONDS = {")
+    for variant, value in starts.items():
+        print(f"    {variant!r}: {value:.2g},")
+    print("}\nSECONDS_PER_SIMULATED_SECOND = {")
+    for key, value in per_second.items():
+        print(f"    {key!r}: {value:.3g},")
+    print("}")
+
+
+if __name__ == "__main__":
+    main()
