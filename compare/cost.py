@@ -1,13 +1,13 @@
 """What engine runs will cost in wall time, said before they start.
 
-A fixed-step engine costs per step: ``ceil(t_end / dt)`` steps at the variant's measured
-rate, plus the start of a run (building the model). ``drake-continuous`` is different: its
-error-controlled integrator picks its own steps from the dynamics (short ones in the stiff
-Stribeck regime of a stick), so the number of steps is not ``t_end / dt`` and its cost is
-measured per *simulated second* instead, on a stick-slip motion over one whole surface
-period. The figures are medians of this machine; a loaded or faster machine scales them
-all, and a motion with longer sticks than the measured case costs ``drake-continuous``
-more (see `SECONDS_PER_SIMULATED_SECOND`).
+A fixed-step engine costs per step: ``ceil(t_end / dt)`` steps at the rate measured for
+its variant, friction mode and profile, plus the start of a run (building the model).
+``drake-continuous`` is different: its error-controlled integrator picks its own steps
+from the dynamics (short ones in the stiff Stribeck regime of a stick), so the number of
+steps is not ``t_end / dt`` and its cost is measured per *simulated second* instead, on a
+stick-slip motion over one whole surface period. The figures are medians on this
+machine; a loaded or faster machine scales them all, and a motion with longer sticks than
+the measured case costs ``drake-continuous`` more (see `SECONDS_PER_SIMULATED_SECOND`).
 
 The constants below were measured by ``python -m compare.cost`` (`measure`), which prints
 them in this module's format; rerun it after changing an adapter or the machine.
@@ -59,49 +59,79 @@ MEASURED = (
     "alpha = 3, Omega = 0.4, eta = 2/3)"
 )
 
+#: A key of the measured tables: (variant, friction mode, profile).
+Key = tuple[str, str, str]
+
 #: Variants whose integrator chooses its own steps: their cost is per simulated second.
 ADAPTIVE = frozenset({"drake-continuous"})
 
 #: Steps per second through the adapter (state sampled every step), per (variant,
-#: profile), pooled over every friction mode of the variant: 1800 steps, the time of a
-#: 2000-step run less that of a 200-step run (so the model's build is not in it).
-STEPS_PER_SECOND: dict[tuple[str, str], float] = {
-    ("mujoco-joint", "default"): 2.96e5,
-    ("mujoco-joint", "tuned"): 2.91e5,
-    ("mujoco-contact", "default"): 2.27e5,
-    ("mujoco-contact", "tuned"): 2.58e5,
-    ("pymunk", "default"): 3.44e5,
-    ("pymunk", "tuned"): 3.37e5,
-    ("pybullet", "default"): 2.58e4,
-    ("pybullet", "tuned"): 2.45e4,
-    ("dart", "default"): 7.73e4,
-    ("dart", "tuned"): 8.05e4,
-    ("drake-discrete", "default"): 6.42e3,
-    ("drake-discrete", "tuned"): 2.89e4,
+#: friction mode, profile): 1800 steps, the time of a 2000-step run less that of a
+#: 200-step run (so the model's build is not in it). The mode matters: MuJoCo's switch
+#: redoes the step in which a transition falls (~2x its single-coefficient modes).
+STEPS_PER_SECOND: dict[Key, float] = {
+    ("mujoco-joint", "kinetic", "default"): 4.24e5,
+    ("mujoco-joint", "kinetic", "tuned"): 3.89e5,
+    ("mujoco-joint", "static", "default"): 4.32e5,
+    ("mujoco-joint", "static", "tuned"): 3.91e5,
+    ("mujoco-joint", "switch", "default"): 1.94e5,
+    ("mujoco-joint", "switch", "tuned"): 1.82e5,
+    ("mujoco-contact", "kinetic", "default"): 2.61e5,
+    ("mujoco-contact", "kinetic", "tuned"): 3.33e5,
+    ("mujoco-contact", "static", "default"): 2.87e5,
+    ("mujoco-contact", "static", "tuned"): 3.33e5,
+    ("mujoco-contact", "switch", "default"): 1.55e5,
+    ("mujoco-contact", "switch", "tuned"): 1.67e5,
+    ("pymunk", "kinetic", "default"): 3.52e5,
+    ("pymunk", "kinetic", "tuned"): 3.45e5,
+    ("pymunk", "static", "default"): 3.55e5,
+    ("pymunk", "static", "tuned"): 3.56e5,
+    ("pymunk", "switch", "default"): 3.19e5,
+    ("pymunk", "switch", "tuned"): 1.94e5,
+    ("pybullet", "kinetic", "default"): 2.53e4,
+    ("pybullet", "kinetic", "tuned"): 2.59e4,
+    ("pybullet", "static", "default"): 2.66e4,
+    ("pybullet", "static", "tuned"): 2.7e4,
+    ("pybullet", "switch", "default"): 2.36e4,
+    ("pybullet", "switch", "tuned"): 1.55e4,
+    ("dart", "kinetic", "default"): 8.39e4,
+    ("dart", "kinetic", "tuned"): 8.18e4,
+    ("dart", "static", "default"): 8.47e4,
+    ("dart", "static", "tuned"): 8.29e4,
+    ("dart", "switch", "default"): 7.78e4,
+    ("dart", "switch", "tuned"): 7.84e4,
+    ("drake-discrete", "kinetic", "default"): 1.19e4,
+    ("drake-discrete", "kinetic", "tuned"): 2.71e4,
+    ("drake-discrete", "static", "default"): 9.38e3,
+    ("drake-discrete", "static", "tuned"): 1.76e4,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
-#: state): a 200-step run less 200 steps at the variant's rate, over both profiles (0 for
-#: the time-adaptive variants, whose start is in their per-second figure).
+#: state): a 200-step run less 200 steps at its rate, the median over modes and profiles
+#: (0 for the time-adaptive variants, whose start is in their per-second figure).
 START_SECONDS: dict[str, float] = {
     "mujoco-joint": 0.0015,
-    "mujoco-contact": 0.0042,
-    "pymunk": 0.00016,
-    "pybullet": 0.0034,
-    "dart": 0.00041,
+    "mujoco-contact": 0.0043,
+    "pymunk": 0.00022,
+    "pybullet": 0.0035,
+    "dart": 0.00062,
     "drake-continuous": 0.0,
-    "drake-discrete": 0.025,
+    "drake-discrete": 0.021,
 }
 
-#: Wall seconds per simulated second of the time-adaptive variants, per profile, over one
-#: surface period (24 ms) of the stick-slip scenario at dt = 1e-5 s, pooled over the
-#: friction modes. A long stick costs more than a slide (the README reports ~600 s/s for
+#: Wall seconds per simulated second of the time-adaptive variants, per (variant,
+#: friction mode, profile), over one surface period (24 ms) of the stick-slip scenario at
+#: dt = 1e-5 s. A long stick costs more than a slide (the README reports ~600 s/s for
 #: the tuned profile on the native-stick-slip case); a coarser dt costs less, fewer
 #: samples and a softer plate servo (195 s/s there at dt = 3e-4 s), so at coarse steps
 #: the estimate is an upper bound.
-SECONDS_PER_SIMULATED_SECOND: dict[tuple[str, str], float] = {
-    ("drake-continuous", "default"): 27.0,
-    ("drake-continuous", "tuned"): 483.0,
+SECONDS_PER_SIMULATED_SECOND: dict[Key, float] = {
+    ("drake-continuous", "native", "default"): 25.4,
+    ("drake-continuous", "native", "tuned"): 416.0,
+    ("drake-continuous", "kinetic", "default"): 18.3,
+    ("drake-continuous", "kinetic", "tuned"): 223.0,
+    ("drake-continuous", "static", "default"): 35.3,
+    ("drake-continuous", "static", "tuned"): 528.0,
 }
 
 
@@ -111,13 +141,12 @@ def run_seconds(run: EngineRun, t_end: float) -> float:
     Raises
     ------
     KeyError
-        For a variant or profile that was never measured (rerun `measure`).
+        For a variant, mode or profile that was never measured (rerun `measure`).
     """
-    start = START_SECONDS[run.variant]
+    start, key = START_SECONDS[run.variant], (run.variant, run.friction, run.profile)
     if run.variant in ADAPTIVE:
-        return start + t_end * SECONDS_PER_SIMULATED_SECOND[run.variant, run.profile]
-    steps = math.ceil(t_end / run.dt - 1e-9)
-    return start + steps / STEPS_PER_SECOND[run.variant, run.profile]
+        return start + t_end * SECONDS_PER_SIMULATED_SECOND[key]
+    return start + math.ceil(t_end / run.dt - 1e-9) / STEPS_PER_SECOND[key]
 
 
 def estimate_seconds(runs: Iterable[tuple[EngineRun, float]], *, workers: int = 1) -> float:
@@ -178,7 +207,7 @@ def describe(seconds: float, *, workers: int = 1) -> str:
 
 def measure(
     variants: Sequence[str] | None = None, *, repeats: int = 3, dt: float = 1e-5
-) -> tuple[dict[tuple[str, str], float], dict[str, float], dict[tuple[str, str], float]]:
+) -> tuple[dict[Key, float], dict[str, float], dict[Key, float]]:
     """Measure `STEPS_PER_SECOND`, `START_SECONDS` and `SECONDS_PER_SIMULATED_SECOND` on
     this machine for the installed ``variants`` (default: all), medians of ``repeats``.
 
@@ -189,9 +218,9 @@ def measure(
     """
     spec = next(s for s in load_suite(default_suite_path()).scenarios if s.name == "stick-slip")
     scenario = spec.scenario
-    rates: dict[tuple[str, str], float] = {}
+    rates: dict[Key, float] = {}
     starts: dict[str, float] = {}
-    per_second: dict[tuple[str, str], float] = {}
+    per_second: dict[Key, float] = {}
 
     def wall(run: EngineRun, steps: int) -> float:
         """The median wall time of ``steps`` steps of ``run`` (the engine's own clock)."""
@@ -202,18 +231,16 @@ def measure(
         modes = REGISTRY[variant].capabilities.friction_modes
         wall(EngineRun(variant, modes[0], PROFILES[0], dt), 10)  # imports, JIT, caches
         start = []
-        for profile in PROFILES:
-            runs = [EngineRun(variant, mode, profile, dt) for mode in modes]
+        for run in (EngineRun(variant, m, p, dt) for m in modes for p in PROFILES):
+            key = (variant, run.friction, run.profile)
             if variant in ADAPTIVE:
                 period = math.ceil(scenario.period_b / dt)
-                total = sum(wall(run, period) for run in runs)
-                per_second[variant, profile] = total / (len(runs) * period * dt)
+                per_second[key] = wall(run, period) / (period * dt)
                 continue
-            short = sum(wall(run, 200) for run in runs)
-            long = sum(wall(run, 2000) for run in runs)
-            rates[variant, profile] = len(runs) * 1800 / (long - short)
-            start.append((short - len(runs) * 200 / rates[variant, profile]) / len(runs))
-        starts[variant] = max(statistics.mean(start), 0.0) if start else 0.0
+            short, long = wall(run, 200), wall(run, 2000)
+            rates[key] = 1800 / max(long - short, 1e-9)
+            start.append(short - 200 / rates[key])
+        starts[variant] = max(statistics.median(start), 0.0) if start else 0.0
     return rates, starts, per_second
 
 

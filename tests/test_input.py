@@ -233,6 +233,19 @@ def test_suite_force_replaces_its_outputs_and_keeps_the_users(tmp_path: Path) ->
     ]  # fmt: skip
 
 
+def test_compare_force_replaces_its_outputs_and_keeps_the_users(tmp_path: Path) -> None:
+    run = ["compare", *SI_FLAGS, "--dt", "1e-4", "--engines", "pymunk", "--out", str(tmp_path)]
+    code, _, stderr = invoke(*run, "--periods", "0.5")
+    assert code == 0, stderr
+    (tmp_path / "notes.txt").write_text("mine")
+    code, _, stderr = invoke(*run, "--periods", "1")
+    assert "--force" in one_line_error(code, stderr)
+    code, _, stderr = invoke(*run, "--periods", "1", "--force")
+    assert code == 0, stderr
+    assert set(pd.read_parquet(tmp_path / "results.parquet")["periods"]) == {1.0}
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
 def test_sweep_force_replaces_the_earlier_sweep_and_says_its_cost(tmp_path: Path) -> None:
     sweep = ["sweep", "--eta", "0.5", "--omega", "1.5:2:2", "--alpha", "2:3:2", "--periods",
              "2", "--states", "rest", "--engines", "pymunk", "--workers", "1", "--out",
@@ -258,12 +271,13 @@ def test_sweep_force_replaces_the_earlier_sweep_and_says_its_cost(tmp_path: Path
 # --- costs ---------------------------------------------------------------------------------
 
 
-def test_every_engine_variant_and_profile_has_a_measured_cost() -> None:
-    for variant in REGISTRY:
+def test_every_engine_run_configuration_has_a_measured_cost() -> None:
+    for variant, engine in REGISTRY.items():
         assert variant in START_SECONDS, variant
         table = SECONDS_PER_SIMULATED_SECOND if variant in ADAPTIVE else STEPS_PER_SECOND
-        for profile in PROFILES:
-            assert (variant, profile) in table, (variant, profile)
+        for friction in engine.capabilities.friction_modes:
+            for profile in PROFILES:
+                assert (variant, friction, profile) in table, (variant, friction, profile)
 
 
 #: The measured wall time must be within this factor of the estimate, either way: the

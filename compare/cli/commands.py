@@ -171,7 +171,7 @@ def _wiper(key: str, unit: str = "") -> str:
 
 #: The engine variant `compare` leaves out unless named: it is the costliest by far.
 CONTINUOUS = "drake-continuous"
-_DRAKE_COST = SECONDS_PER_SIMULATED_SECOND[CONTINUOUS, "tuned"]
+_DRAKE_COST = SECONDS_PER_SIMULATED_SECOND[CONTINUOUS, "native", "tuned"]
 
 SuiteOpt = Annotated[
     Path | None, typer.Option("--suite", help="Suite TOML file (default: the shipped suite).")
