@@ -67,6 +67,9 @@ def prepare_outputs(directory: Path, paths: Iterable[Path], *, force: bool = Fal
     """Create ``directory`` and make sure it is writable and that no path of ``paths``
     exists -- or, with ``force``, remove those that do (`remove_outputs`).
 
+    The messages do not begin with a path: the command line prefixes its flag (``--out``)
+    to a message that begins with the field's name, and a path may begin with ``out``.
+
     Parameters
     ----------
     directory : Path
@@ -90,7 +93,7 @@ def prepare_outputs(directory: Path, paths: Iterable[Path], *, force: bool = Fal
             pass
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
-        raise OutputError(f"output directory {directory} is not writable ({reason})") from None
+        raise OutputError(f"the output directory {directory} is not writable ({reason})") from None
     paths = list(paths)
     if force:
         remove_outputs(paths, within=directory)
@@ -98,8 +101,8 @@ def prepare_outputs(directory: Path, paths: Iterable[Path], *, force: bool = Fal
     for path in paths:
         if path.exists():
             raise OutputError(
-                f"{path} already exists; choose another output directory, or --force to "
-                "replace the outputs there"
+                f"the output {path} already exists; choose another output directory, or "
+                "--force to replace the outputs there"
             )
 
 

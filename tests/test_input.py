@@ -199,6 +199,18 @@ def test_force_keeps_a_directory_that_holds_other_files(tmp_path: Path) -> None:
         remove_outputs([rows / "b.parquet"], within=tmp_path)
 
 
+def test_a_used_directory_named_like_the_flag_is_named_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An output directory whose name begins with "out" stays whole in the message (the
+    command line prefixes --out to a message that begins with the field's name)."""
+    monkeypatch.chdir(tmp_path)
+    Path("outputs").mkdir()
+    Path("outputs/reference.png").write_bytes(b"mine")
+    code, _, stderr = invoke("solve", *GROUP_FLAGS, "--out", "outputs")
+    assert "--out: the output outputs/reference.png already exists" in one_line_error(code, stderr)
+
+
 def test_solve_force_replaces_its_outputs_and_keeps_the_users(tmp_path: Path) -> None:
     (tmp_path / "notes.txt").write_text("mine")
     (tmp_path / "reference.png").write_bytes(b"old")
