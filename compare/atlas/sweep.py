@@ -19,8 +19,6 @@ and the error, and the sweep goes on.
 from __future__ import annotations
 
 import json
-import logging
-import os
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -34,6 +32,7 @@ import pyarrow.parquet as pq
 from reference import REFERENCE, Scenario
 from reference.maps import region
 
+from ..cluster import Call, as_finished, check_workers, dask_client
 from ..engine_runs import EngineRun
 from ..files import InputError, OutputError, atomic_write, prepare_outputs
 from .cells import (
@@ -315,9 +314,7 @@ def run_sweep(
         Bad arguments, an unreachable scheduler, an output directory in the way.
     """
     sweep.validate()
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):  # fmt: skip
-        raise InputError(f"workers must be an integer >= 1, got {workers!r}", field="workers")
+    check_workers(workers)
     out = Path(out)
     prepare(sweep, out, resume=resume)
     tasks = sweep.tasks()
@@ -336,62 +333,6 @@ def submit_tasks(
     client: Any, tasks: list[Task], sweep: Sweep
 ) -> Iterator[tuple[Task, list[dict[str, Any]]]]:
     """Submit ``tasks`` and yield (task, rows) as each finishes, failed ones included."""
-    from distributed import as_completed
-
-    futures = {
-        client.submit(run_task, task, sweep, key=task.key, pure=False, retries=0): task
-        for task in tasks
-    }
-    try:
-        for future in as_completed(futures):
-            task = futures[future]
-            try:
-                rows = future.result()
-            except Exception as exc:  # lost worker, crash inside the engine's C code
-                rows = failed_rows(task, sweep, f"{type(exc).__name__}: {exc}")
-            yield task, rows
-            future.release()
-    finally:
-        client.cancel(list(futures))
-
-
-class dask_client:
-    """A Dask client on ``scheduler``, or on an embedded LocalCluster (closed on exit)."""
-
-    def __init__(self, scheduler: str | None, workers: int | None) -> None:
-        self.scheduler, self.workers = scheduler, workers
-        self.cluster: Any = None
-        self.client: Any = None
-
-    def __enter__(self) -> Any:
-        from distributed import Client, LocalCluster
-
-        if self.scheduler is not None:
-            try:
-                self.client = Client(self.scheduler, timeout="10s")
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise InputError(
-                    f"cannot connect to the scheduler {self.scheduler!r} ({exc})",
-                    field="scheduler",
-                ) from None
-            return self.client
-        n = self.workers if self.workers is not None else (os.cpu_count() or 1)
-        self.cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            # no dashboard, and its HTTP server (health checks) on a free loopback port
-            # instead of 8787, which another cluster may hold
-            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-            host="127.0.0.1",
-            silence_logs=logging.ERROR,
-        )
-        self.client = Client(self.cluster)
-        return self.client
-
-    def __exit__(self, *exc: object) -> None:
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+    calls = [Call(task, run_task, (task, sweep), task.key) for task in tasks]
+    for task, rows, error in as_finished(client, calls):
+        yield task, rows if error is None else failed_rows(task, sweep, error)
