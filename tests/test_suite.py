@@ -195,7 +195,13 @@ def test_interrupt_keeps_the_finished_rows(tmp_path: Path) -> None:
     rows = pd.read_parquet(out / "results.parquet")
     assert stop.total == 4
     assert len(rows) == 2
-    assert rows["dt"].tolist() == [row["dt"] for row in stop.rows]
+    # the rows that finished, in plan order (the file's order, whatever order they came in)
+    key = ["friction", "dt"]
+    finished = {tuple(row[k] for k in key) for row in stop.rows}
+    assert set(rows[key].itertuples(index=False, name=None)) == finished
+    planned = [(j.friction, j.dt) for j in plan(suite.scenarios[0], ["pymunk"])]
+    kept = list(rows[key].itertuples(index=False, name=None))
+    assert kept == sorted(kept, key=planned.index)
     assert not (out / "report.html").exists()  # the report is written only at the end
     assert not list(out.glob(".*.tmp"))
 

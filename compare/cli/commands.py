@@ -8,6 +8,7 @@ finished so far stay in ``results.parquet``).
 from __future__ import annotations
 
 import base64
+import math
 import os
 import socket
 import subprocess
@@ -116,14 +117,25 @@ def _engines(value: str | None) -> list[str] | None:
 
 
 def _run(
-    suite: Suite, engines: str | None, out: Path, fail_on: Path | None, *, force: bool = False
+    suite: Suite,
+    engines: str | None,
+    out: Path,
+    fail_on: Path | None,
+    *,
+    workers: int | None,
+    scheduler: str | None,
+    tolerance: str | None,
+    force: bool,
 ) -> None:
-    """Run ``suite`` into ``out``, print the ranking, and exit with the right status."""
+    """Run ``suite`` into ``out`` on Dask (``workers`` local processes, or the cluster of
+    ``scheduler``), print the ranking, and exit with the right status."""
+    tol = _tolerance(tolerance)
     try:
         checks: tuple[Check, ...] = () if fail_on is None else load_thresholds(fail_on)
         bar = SuiteBar()
         try:
-            done = run_suite(suite, out, engines=_engines(engines), progress=bar, force=force)
+            done = run_suite(suite, out, engines=_engines(engines), progress=bar, force=force,
+                             workers=workers, scheduler=scheduler, tolerance=tol)  # fmt: skip
         finally:
             bar.stop()
     except InputError as exc:
@@ -145,6 +157,19 @@ def _run(
             typer.echo(f"threshold exceeded: {line}", err=True)
         if broken:
             raise typer.Exit(EXIT_THRESHOLD)
+
+
+def _tolerance(value: str | None) -> float:
+    """``--tolerance`` as a number > 0 (default `report.DEFAULT_TOLERANCE`); else exit 2."""
+    if value is None:
+        return report.DEFAULT_TOLERANCE
+    try:
+        tolerance = float(value)
+    except ValueError:
+        tolerance = math.nan
+    if not (math.isfinite(tolerance) and tolerance > 0):
+        _fail(f"--tolerance must be a number > 0 [x_s], got {value!r}")
+    return tolerance
 
 
 def _one_scenario(name: str, fields: dict[str, Any]) -> Suite:
@@ -197,6 +222,26 @@ FailOnOpt = Annotated[
         "compare/suite/thresholds.example.toml); exit 1 when a run exceeds one.",
     ),
 ]
+WorkersOpt = Annotated[
+    int | None,
+    typer.Option("--workers", help="Dask LocalCluster processes (default: one per core)."),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Run on the Dask scheduler at tcp://host:port instead (its workers "
+        "must import stickslip and the engines).",
+    ),
+]
+ToleranceOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--tolerance", metavar="FLOAT",
+        help=f"Error a run may have and pass, in the report [x_s] (default: "
+        f"{report.DEFAULT_TOLERANCE:g}).",
+    ),
+]  # fmt: skip
 ForceOpt = Annotated[
     bool,
     typer.Option(
@@ -285,13 +330,17 @@ def suite_command(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("stickslip-out"),
     fail_on: FailOnOpt = None,
     force: ForceOpt = False,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
+    tolerance: ToleranceOpt = None,
 ) -> None:
     """Run every scenario of a suite on the engines; write results, report, recordings."""
     try:
         chosen = load_suite(suite if suite is not None else default_suite_path())
     except InputError as exc:
         _fail_input(exc)
-    _run(chosen, engines, out, fail_on, force=force)
+    _run(chosen, engines, out, fail_on, workers=workers, scheduler=scheduler,
+         tolerance=tolerance, force=force)  # fmt: skip
 
 
 @app.command("compare", short_help="Every engine on one scenario, side by side.")
@@ -317,6 +366,9 @@ def compare_command(
     engines: CompareEnginesOpt = None,
     fail_on: FailOnOpt = None,
     force: ForceOpt = False,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
+    tolerance: ToleranceOpt = None,
 ) -> None:
     """Every engine on one scenario, side by side: the same outputs as the suite.
 
@@ -331,7 +383,8 @@ def compare_command(
     )  # fmt: skip
     suite = _one_scenario("compare", fields)
     engines = _compare_engines(engines, suite)
-    _run(suite, engines, out, fail_on, force=force)
+    _run(suite, engines, out, fail_on, workers=workers, scheduler=scheduler,
+         tolerance=tolerance, force=force)  # fmt: skip
 
 
 def _fields(**values: Any) -> dict[str, Any]:

@@ -23,12 +23,13 @@ from rich.progress import (
 )
 from rich.progress import Progress as RichBar
 from rich.table import Table
+from rich.text import Text
 
 from reference import Event
 from reference.maps import REGION_NAMES, region
 
 from ..atlas.sweep import Task
-from ..engine_runs import seconds
+from ..engine_runs import EngineRun, seconds
 from ..suite import decision
 from ..suite.suite_file import SuiteScenario
 
@@ -36,6 +37,7 @@ __all__ = [
     "SuiteBar",
     "SweepBar",
     "err_console",
+    "failure_line",
     "out_console",
     "print_atlas",
     "print_events",
@@ -62,16 +64,20 @@ class SuiteBar:
     """The suite runner's `Progress`, drawn as a rich progress bar on stderr.
 
     The bar appears only once the runner has checked its input and starts the runs, so a
-    bad-input message stays alone on stderr.
+    bad-input message stays alone on stderr. A failed run is one line under the bar (its
+    title and the first line of its message, cut to the terminal's width); the whole
+    message is in the results' ``message`` column.
     """
 
     def __init__(self) -> None:
         self.bar = _progress_bar("{task.description}")
         self.task = self.bar.add_task("starting", total=None)
+        self.started = False
 
     def start(self, total: int) -> None:
         self.bar.update(self.task, total=total)
         self.bar.start()
+        self.started = True
 
     def running(self, label: str) -> None:
         self.bar.update(self.task, description=label)
@@ -79,13 +85,26 @@ class SuiteBar:
     def finished(self, row: dict[str, Any]) -> None:
         self.bar.advance(self.task)
         if row["status"] != "ok":
-            self.bar.console.print(
-                f"[yellow]failed[/] {row['scenario']} {row['variant']} {row['friction']}/"
-                f"{row['profile']} dt={row['dt']:g}: {escape(str(row['message']))}"
-            )
+            line = Text.assemble(("failed", "yellow"), " ", failure_line(row))
+            self.bar.console.print(line, no_wrap=True, overflow="ellipsis", crop=True)
 
     def stop(self) -> None:
-        self.bar.stop()
+        if self.started:  # a bar never started would still print an empty line
+            self.bar.stop()
+
+
+def failure_line(row: dict[str, Any]) -> str:
+    """A failed run's row in one line: scenario, the run's title, its message's first line
+    (the SuiteBar prints it after ``failed``).
+
+    >>> failure_line({"scenario": "wiper", "variant": "drake-discrete", "friction": "kinetic",
+    ...               "profile": "tuned", "dt": 1e-4, "message": "RuntimeError: diverged.\\n"
+    ...               "Possible solutions include:\\n  1. reduce the step"})
+    'wiper: drake-discrete · kinetic · tuned · 1e-4 s: RuntimeError: diverged.'
+    """
+    run = EngineRun(row["variant"], row["friction"], row["profile"], row["dt"])
+    message = str(row["message"]).strip().splitlines() or [""]
+    return f"{row['scenario']}: {run.title}: {message[0]}"
 
 
 class SweepBar:

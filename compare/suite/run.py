@@ -1,18 +1,34 @@
 """The suite runner: solve each scenario exactly, run the engines, keep every row on disk.
 
-For each scenario the reference is solved once (`reference.solve`) and sampled on each
-engine run's own time grid; every engine variant x friction mode x profile x dt is run,
-summarised by `compare.metrics.summarize`, and appended to ``results.parquet`` as soon as
-it finishes (temporary file + atomic rename), so an interrupted suite leaves the finished
-rows readable. A failed engine run is a row with its message, never a crash. One rerun
-recording per scenario and, at the end, the HTML report complete the output directory.
+Each scenario's reference is solved once (`reference.solve`), in this process. Every engine
+variant x friction mode x profile x dt of every scenario is then one task on a Dask
+cluster (`compare.cluster`: an embedded LocalCluster, one single-threaded worker process
+per core, or a running scheduler): the worker runs the engine, samples the reference on the
+run's own time grid and summarises the run (`compare.metrics.summarize`); it returns the
+row and the trajectory. The longest runs are submitted first (`task_cost`), so the
+workers finish together.
+
+As each task finishes its row is added to ``results.parquet`` (rewritten through a
+temporary file and an atomic rename), so an interrupted suite leaves the finished rows
+readable; the file's rows are always in plan order (scenario, then variant, friction mode,
+profile, dt), whatever order the tasks finish in, so a suite's table is the same on any
+number of workers (its wall times aside). A failed engine run, or a task that raised on the
+cluster, is a row with its message, never a crash. Each scenario's rerun recording takes
+its runs in plan order too: a run that finishes early waits until those planned before it
+are recorded, and the recording is closed with its last run. A scenario's figures are drawn
+as soon as its finest-dt runs are in (they finish first); at the end the HTML report
+completes the output directory.
 """
 
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
-from collections.abc import Sequence
+import uuid
+from collections.abc import Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -21,11 +37,12 @@ import numpy as np
 import pandas as pd
 
 from engines import PROFILES
-from reference import Solution, Trajectory, solve
+from reference import RunInfo, Solution, Trajectory, solve
 from reference.maps import region
 
+from ..cluster import Call, as_finished, check_workers, dask_client
 from ..engine_runs import EngineRun, expand, installed_engines
-from ..files import atomic_write, prepare_outputs
+from ..files import InputError, atomic_write, prepare_outputs
 from ..metrics import summarize
 from . import report
 from .recording import Recording
@@ -38,6 +55,8 @@ __all__ = [
     "horizon",
     "plan",
     "run_suite",
+    "run_task",
+    "task_cost",
     "time_grid",
 ]
 
@@ -52,10 +71,11 @@ class Progress(Protocol):
         """``total`` engine runs are planned."""
 
     def running(self, label: str) -> None:
-        """A step (a reference solve, an engine run, a recording) begins."""
+        """A step of this process (a reference solve, the engine runs, a scenario's
+        figures, the report) begins."""
 
     def finished(self, row: dict[str, Any]) -> None:
-        """An engine run's row is on disk."""
+        """An engine run's row is on disk (rows come in the order the runs finish)."""
 
 
 class _Silent:
@@ -93,16 +113,22 @@ class Outputs:
 
 
 class ResultsFile:
-    """``results.parquet``, rewritten atomically after every appended row."""
+    """``results.parquet``, rewritten atomically after every added row, in plan order."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self.rows: list[dict[str, Any]] = []
+        self._rows: dict[int, dict[str, Any]] = {}
 
-    def append(self, row: dict[str, Any]) -> None:
-        """Add ``row`` and replace the file with one holding every row so far."""
-        self.rows.append(row)
+    def add(self, position: int, row: dict[str, Any]) -> None:
+        """Add ``row``, the run at ``position`` of the plan, and replace the file with one
+        holding every row so far, in plan order."""
+        self._rows[position] = row
         atomic_write(self.path, lambda tmp: self.frame().to_parquet(tmp, index=False))
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        """The rows so far, in plan order."""
+        return [self._rows[k] for k in sorted(self._rows)]
 
     def frame(self) -> pd.DataFrame:
         """The rows as a table (metrics missing from failed rows are NaN)."""
@@ -137,12 +163,16 @@ def run_suite(
     engines: Sequence[str] | None = None,
     progress: Progress | None = None,
     force: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    tolerance: float | None = None,
 ) -> SuiteRun:
-    """Run ``suite`` and write ``results.parquet``, one ``.rrd`` per scenario, ``report.html``.
+    """Run ``suite`` on Dask and write ``results.parquet``, one ``.rrd`` per scenario and
+    ``report.html``.
 
     Every run is a row of ``results.parquet`` and a source of its scenario's recording
-    (written as the runs come); the overlay figures of a scenario hold its runs at the
-    finest dt (the coarser ones are the error-vs-dt points).
+    (written as the runs come, in plan order); the overlay figures of a scenario hold its
+    runs at the finest dt (the coarser ones are the error-vs-dt points).
 
     Parameters
     ----------
@@ -159,17 +189,28 @@ def run_suite(
     force : bool
         Reuse an output directory that holds a previous run's outputs: remove them (only
         the files this suite writes, and their temporaries) before starting.
+    workers : int, optional
+        Worker processes of the embedded LocalCluster (default: the machine's cores).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:port``) to use instead; its
+        workers must be able to import this project and the engines.
+    tolerance : float, optional
+        The report's error tolerance [x_s] (`report.write_report`; default
+        `report.DEFAULT_TOLERANCE`).
 
     Raises
     ------
     InputError
-        For an unknown or uninstalled engine (``field = "engines"``), or a scenario's dt
-        above an engine's bound (``field = "dt"``).
+        For an unknown or uninstalled engine (``field = "engines"``), a scenario's dt
+        above an engine's bound (``field = "dt"``), a bad ``workers`` or ``tolerance``,
+        or an unreachable scheduler (``field = "scheduler"``).
     OutputError
         When the output directory cannot be written or (without ``force``) already holds
         an output.
     """
     progress = progress or _Silent()
+    check_workers(workers)
+    _check_tolerance(tolerance)
     chosen = installed_engines(engines)
     outputs = Outputs.for_suite(suite, out_dir)
     plans = [(spec, plan(spec, chosen)) for spec in suite.scenarios]
@@ -178,31 +219,235 @@ def run_suite(
             job.validate(spec.scenario)
     outputs.prepare(force=force)  # after every check: bad input leaves earlier outputs
     progress.start(sum(len(jobs) for _, jobs in plans))
-    table = ResultsFile(outputs.results)
-    figures: dict[str, list[report.Figure]] = {}
+    scenarios: list[_ScenarioRuns] = []
+    first = 0  # the plan position of a scenario's first run
     for spec, jobs in plans:
         progress.running(f"{spec.name}: exact reference")
-        start = time.perf_counter()
-        sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
-        base = _scenario_columns(suite, spec, time.perf_counter() - start)
-        reference = sol.sample(time_grid(spec))
-        path = outputs.recordings[spec.name]
-        runs = []  # the finest-dt runs: the coarser ones only add points to error vs dt
-        with Recording(path, spec.name, reference, sol.events, jobs) as recording:
-            for job in jobs:
-                progress.running(f"{spec.name}: {job.label}")
-                run, row = _run_job(spec, sol, job)
-                recording.add(job, run)
-                if job.dt == spec.dts[0]:
-                    runs.append(run)
-                table.append({**base, **row})
-                progress.finished(table.rows[-1])
-            progress.running(f"{spec.name}: recording")
-        figures[spec.name] = report.scenario_figures(spec, sol, runs)
+        scenarios.append(_ScenarioRuns.solve(suite, spec, jobs, first, outputs))
+        first += len(jobs)
+    table = ResultsFile(outputs.results)
+    figures = _run_engines(scenarios, table, progress, scheduler=scheduler, workers=workers)
     progress.running("report")
     results = table.frame()
-    report.write_report(outputs.report, suite, results, figures)
+    report.write_report(outputs.report, suite, results, figures, tolerance=tolerance)
     return SuiteRun(outputs, results, figures)
+
+
+def _check_tolerance(tolerance: float | None) -> None:
+    if tolerance is not None and not (isinstance(tolerance, int | float)
+                                      and math.isfinite(tolerance) and tolerance > 0):  # fmt: skip
+        raise InputError(
+            f"tolerance must be a finite number > 0 [x_s], got {tolerance!r}", field="tolerance"
+        )
+
+
+class _ScenarioRuns:
+    """One scenario of a running suite: its exact solution, its planned runs, and its
+    recording and figures, which take the runs in plan order as they come.
+
+    A run that finishes before runs planned ahead of it waits to be recorded (`add`); the
+    recording is closed once the last one is in (`close`). The figures need only the
+    finest-dt runs, the first to finish (the longest runs go first): they are drawn as soon
+    as those are in (`draw`), while the workers still run the coarser ones.
+    """
+
+    def __init__(
+        self,
+        spec: SuiteScenario,
+        sol: Solution,
+        jobs: list[EngineRun],
+        first: int,
+        columns: dict[str, Any],
+        path: Path,
+    ) -> None:
+        self.spec, self.sol, self.jobs, self.path = spec, sol, jobs, path
+        self.first = first  # the plan position (over the suite) of jobs[0]
+        self.columns = columns  # the scenario's columns of every row
+        self.waiting: dict[int, Trajectory] = {}
+        self.recorded = 0
+        # the figures' runs; the coarser ones only add points to error vs dt
+        self.finest: dict[int, Trajectory] | None = {}
+        self.finest_planned = sum(job.dt == spec.dts[0] for job in jobs)
+        self.stack = ExitStack()
+        self.recording: Recording | None = None
+
+    @classmethod
+    def solve(
+        cls, suite: Suite, spec: SuiteScenario, jobs: list[EngineRun], first: int, outputs: Outputs
+    ) -> _ScenarioRuns:
+        """Solve ``spec`` exactly (timed: the row's ``reference_wall_time``)."""
+        start = time.perf_counter()
+        sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
+        columns = _scenario_columns(suite, spec, time.perf_counter() - start)
+        return cls(spec, sol, jobs, first, columns, outputs.recordings[spec.name])
+
+    def calls(self, token: str) -> list[tuple[float, Call[tuple[_ScenarioRuns, int]]]]:
+        """Each planned run as a Dask call (tagged with this scenario and the run's index,
+        keyed by ``token`` and its plan position) and its estimated cost (`task_cost`)."""
+        calls = []
+        for i, job in enumerate(self.jobs):
+            key = f"stickslip-suite-{token}-{self.first + i}"
+            call = Call((self, i), run_task, (self.spec, self.sol, job), key)
+            calls.append((task_cost(self.spec, job), call))
+        return calls
+
+    def failed(self, index: int, error: str) -> tuple[Trajectory, dict[str, Any]]:
+        """The failed run and row of ``jobs[index]``, whose task raised ``error``."""
+        job = self.jobs[index]
+        engine = job.engine
+        info = RunInfo(
+            variant=job.variant,
+            engine=engine.package,
+            version=engine.version,
+            friction=job.friction,
+            profile=job.profile,
+            dt=job.dt,
+        )
+        run = Trajectory.failed(self.spec.scenario, error, run=info)
+        return run, _row(self.sol, job, run)
+
+    @property
+    def complete(self) -> bool:
+        """Every planned run is recorded."""
+        return self.recorded == len(self.jobs)
+
+    @property
+    def drawable(self) -> bool:
+        """Every finest-dt run is in and the figures are not drawn yet."""
+        return self.finest is not None and len(self.finest) == self.finest_planned
+
+    def add(self, index: int, run: Trajectory) -> None:
+        """Take the run of ``jobs[index]``; record it and every waiting run after it once
+        the runs planned before it are recorded."""
+        if self.finest is not None and self.jobs[index].dt == self.spec.dts[0]:
+            self.finest[index] = run
+        self.waiting[index] = run
+        while self.recorded in self.waiting:
+            job, run = self.jobs[self.recorded], self.waiting.pop(self.recorded)
+            self._open().add(job, run)
+            self.recorded += 1
+
+    def draw(self) -> list[report.Figure]:
+        """The scenario's figures, from its finest-dt runs in plan order (then let go)."""
+        finest = [] if self.finest is None else [self.finest[k] for k in sorted(self.finest)]
+        self.finest = None
+        return report.scenario_figures(self.spec, self.sol, finest)
+
+    def close(self) -> None:
+        """Close the complete recording: it appears at its path."""
+        self._open()
+        self.stack.close()
+        self.recording = None
+
+    def abandon(self, exc: BaseException) -> None:
+        """Drop an unfinished recording (its temporary file is removed)."""
+        self.stack.__exit__(type(exc), exc, exc.__traceback__)
+
+    def _open(self) -> Recording:
+        if self.recording is None:
+            reference = self.sol.sample(time_grid(self.spec))
+            recording = Recording(self.path, self.spec.name, reference, self.sol.events, self.jobs)
+            self.recording = self.stack.enter_context(recording)
+        return self.recording
+
+
+def _run_engines(
+    scenarios: list[_ScenarioRuns],
+    table: ResultsFile,
+    progress: Progress,
+    *,
+    scheduler: str | None,
+    workers: int | None,
+) -> dict[str, list[report.Figure]]:
+    """Run every planned engine run on Dask, longest first; add each row to ``table`` and
+    each run to its scenario as it finishes; return the figures of each scenario."""
+    figures = {sc.spec.name: sc.draw() for sc in scenarios if sc.drawable}
+    for sc in scenarios:
+        if sc.complete:  # no run planned: the recording holds the reference alone
+            sc.close()
+    token = uuid.uuid4().hex[:12]  # keys unique on a scheduler that other suites share
+    costed = [pair for sc in scenarios for pair in sc.calls(token)]
+    calls = [call for _, call in sorted(costed, key=lambda pair: pair[0], reverse=True)]
+    if not calls:
+        return figures
+    ctrl_c = _DeferredInterrupt()
+    try:
+        with ctrl_c.installed(), dask_client(scheduler, workers) as client:
+            progress.running("engine runs")
+            for (sc, i), result, error in as_finished(client, calls):
+                with ctrl_c.deferred():
+                    run, row = result if error is None else sc.failed(i, error)
+                    row = {**sc.columns, **row}
+                    table.add(sc.first + i, row)
+                    progress.finished(row)
+                    sc.add(i, run)
+                    if sc.drawable:
+                        progress.running(f"{sc.spec.name}: figures")
+                        figures[sc.spec.name] = sc.draw()
+                        progress.running("engine runs")
+                    if sc.complete:
+                        sc.close()
+    except BaseException as exc:  # Ctrl-C included: no partial recording is left
+        for sc in scenarios:
+            sc.abandon(exc)
+        raise
+    return {sc.spec.name: figures[sc.spec.name] for sc in scenarios}
+
+
+class _DeferredInterrupt:
+    """Ctrl-C (SIGINT) that waits for the end of a result's handling.
+
+    Python drops an exception raised in a ``__del__`` method ("Exception ignored in"); rerun
+    wraps its recording in short-lived `rerun.RecordingStream` objects whose ``__del__``
+    flushes it, so a KeyboardInterrupt that lands while a run is being recorded is often
+    lost. While a result is handled (`deferred`) a SIGINT is only noted, and raised as
+    KeyboardInterrupt when the handling ends; while the runner waits for results it is
+    raised at once.
+    """
+
+    def __init__(self) -> None:
+        self.deferring = False
+        self.pending = False
+
+    def _handler(self, signum: int, frame: object) -> None:
+        if not self.deferring:
+            raise KeyboardInterrupt
+        self.pending = True
+
+    @contextmanager
+    def installed(self) -> Iterator[None]:
+        """Handle SIGINT so (in the main thread only: elsewhere Python's own handling)."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        previous = signal.signal(signal.SIGINT, self._handler)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    @contextmanager
+    def deferred(self) -> Iterator[None]:
+        """Hold a SIGINT until the block ends (then raise KeyboardInterrupt)."""
+        self.deferring = True
+        try:
+            yield
+        finally:
+            self.deferring = False
+        if self.pending:
+            raise KeyboardInterrupt
+
+
+def task_cost(spec: SuiteScenario, job: EngineRun) -> float:
+    """The estimated engine seconds of ``job`` on ``spec`` (`compare.cost.run_seconds`), to
+    submit the longest runs first; a run of a configuration never measured counts as the
+    longest (it goes first: it may well be long)."""
+    from ..cost import run_seconds  # here: compare.cost plans suites with this module's plan
+
+    try:
+        return run_seconds(job, spec.t_end)
+    except KeyError:
+        return math.inf
 
 
 def horizon(spec: SuiteScenario) -> float:
@@ -228,10 +473,17 @@ def _scenario_columns(suite: Suite, spec: SuiteScenario, solve_time: float) -> d
     }
 
 
-def _run_job(
+def run_task(
     spec: SuiteScenario, sol: Solution, job: EngineRun
 ) -> tuple[Trajectory, dict[str, Any]]:
+    """One suite task (on a Dask worker): run ``job`` on ``spec`` and summarise it against
+    the exact solution ``sol``; return the trajectory and the row's engine and metric
+    columns."""
     run = job.simulate(spec.scenario, t_end=spec.t_end, x0=spec.x0_si, v0=spec.v0_si)
+    return run, _row(sol, job, run)
+
+
+def _row(sol: Solution, job: EngineRun, run: Trajectory) -> dict[str, Any]:
     row: dict[str, Any] = {
         "engine": run.run.engine,
         "variant": job.variant,
@@ -255,4 +507,4 @@ def _run_job(
     if clash:
         raise RuntimeError(f"metric names clash with result columns: {clash}")
     row.update(metrics)
-    return run, row
+    return row
