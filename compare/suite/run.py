@@ -397,12 +397,13 @@ def _run_engines(
 class _DeferredInterrupt:
     """Ctrl-C (SIGINT) that waits for the end of a result's handling.
 
-    Python drops an exception raised in a ``__del__`` method ("Exception ignored in"); rerun
-    wraps its recording in short-lived `rerun.RecordingStream` objects whose ``__del__``
-    flushes it, so a KeyboardInterrupt that lands while a run is being recorded is often
-    lost. While a result is handled (`deferred`) a SIGINT is only noted, and raised as
-    KeyboardInterrupt when the handling ends; while the runner waits for results it is
-    raised at once.
+    Python drops an exception raised in a ``__del__`` method ("Exception ignored in"). A
+    SIGINT that comes during a call into native code (rerun, pyarrow, matplotlib) is raised
+    at the next Python instruction once it returns, and that can be a ``__del__``: seen with
+    the `rerun.RecordingStream` that a recording drops as it opens, and the suite went on
+    to its end. While a result is handled (`deferred`: recording, writing, drawing) a SIGINT
+    is only noted, and raised as KeyboardInterrupt when the handling ends; while the runner
+    waits for results it is raised at once.
     """
 
     def __init__(self) -> None:
