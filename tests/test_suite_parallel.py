@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from rerun.chunk import RrdReader
+from test_sweep import loopback_cluster  # noqa: F401 (a fixture: a scheduler and two workers)
 from typer.testing import CliRunner
 
 from compare.cli import app
@@ -131,6 +132,19 @@ def test_recordings_hold_the_same_runs(suite: Suite, done: dict[int, SuiteRun]) 
             assert np.array_equal(_x(one, root), _x(two, root))
     for run in done.values():
         assert not list(run.outputs.directory.glob(".*"))  # no temporary file left
+
+
+def test_a_running_scheduler_gives_the_same_table(
+    suite: Suite, done: dict[int, SuiteRun], tmp_path: Path, request: pytest.FixtureRequest
+) -> None:
+    """The suite on a `dask scheduler` with two `dask worker` processes (test_sweep's
+    fixture) gives the LocalCluster's table."""
+    address = request.getfixturevalue("loopback_cluster")
+    remote = run_suite(suite, tmp_path / "remote", scheduler=address)
+    one = pd.read_parquet(done[1].outputs.results)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(remote.outputs.results).drop(columns=TIMING), one.drop(columns=TIMING)
+    )
 
 
 def test_longest_runs_are_submitted_first() -> None:
