@@ -102,7 +102,8 @@ def test_suite_writes_report_and_recordings(finished: tuple[Path, str]) -> None:
         assert html.escape(notes.split("'")[0]) in page  # up to the first quote (escaped)
     for name in ("stick-slip", "locking"):
         assert (out / f"{name}.rrd").stat().st_size > 0
-    assert "with the paper's law?" in stdout and all(e in stdout for e in ENGINES)
+    words = " ".join(stdout.split())  # the verdict table's title wraps at the terminal width
+    assert "with the paper's law?" in words and all(e in stdout for e in ENGINES)
 
 
 def test_compare_runs_one_scenario(tmp_path: Path) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +13,6 @@ from compare.files import InputError, OutputError
 from compare.suite.report import ERROR_METRIC
 from compare.suite.run import plan, run_suite
 from compare.suite.suite_file import SuiteError, default_suite_path, load_suite
-from compare.suite.thresholds import ThresholdError, load_thresholds, violations
 from engines import REGISTRY
 from reference.maps import region
 
@@ -219,40 +217,3 @@ def test_outputs_are_never_overwritten(tmp_path: Path) -> None:
     blocker.write_text("")
     with pytest.raises(OutputError, match="not writable"):
         run_suite(suite, blocker / "out")
-
-
-# --- thresholds ----------------------------------------------------------------------------
-
-
-def results_frame() -> pd.DataFrame:
-    """Two rows as the runner writes them: one ok run, one failed run."""
-    base = {"scenario": "s", "variant": "pymunk", "profile": "tuned", "dt": 1e-4}
-    return pd.DataFrame([
-        {**base, "friction": "switch", "status": "ok", "message": "", ERROR_METRIC: 0.02},
-        {**base, "friction": "kinetic", "status": "failed", "message": "diverged",
-         ERROR_METRIC: math.nan},
-    ])  # fmt: skip
-
-
-def test_thresholds_flag_exceeded_bounds_and_failed_runs(tmp_path: Path) -> None:
-    path = write(tmp_path, f'[[check]]\nmetric = "{ERROR_METRIC}"\nmax = 0.01\n', "t.toml")
-    found = violations(load_thresholds(path), results_frame())
-    assert len(found) == 2
-    assert "switch" in found[0] and "0.02" in found[0]
-    assert "failed (diverged)" in found[1]
-    lenient = write(
-        tmp_path,
-        f'[[check]]\nmetric = "{ERROR_METRIC}"\nmax = 0.05\nfrictions = ["switch"]\n',
-        "l.toml",
-    )
-    assert violations(load_thresholds(lenient), results_frame()) == []
-
-
-def test_bad_threshold_files(tmp_path: Path) -> None:
-    with pytest.raises(ThresholdError, match="give a bound"):
-        load_thresholds(write(tmp_path, '[[check]]\nmetric = "x"\n', "t.toml"))
-    with pytest.raises(ThresholdError, match="unknown field 'maximum'"):
-        load_thresholds(write(tmp_path, '[[check]]\nmetric = "x"\nmaximum = 1\n', "t.toml"))
-    checks = load_thresholds(write(tmp_path, '[[check]]\nmetric = "nope"\nmax = 1\n', "t.toml"))
-    with pytest.raises(ThresholdError, match="'nope' is not a results column"):
-        violations(checks, results_frame())

@@ -34,19 +34,19 @@ from ..cost import (
 )
 from ..engine_runs import EngineRun, expand, installed_engines
 from ..files import InputError, prepare_outputs, remove_outputs
-from ..suite import report
+from ..suite import figures, report
 from ..suite.recording import write_recording
-from ..suite.run import Outputs, horizon, run_suite, time_grid
+from ..suite.run import Outputs, horizon, plan, run_suite, time_grid
 from ..suite.suite_file import Suite, default_suite_path, load_suite, scenario_suite
-from ..suite.thresholds import Check, load_thresholds, violations
+from ..suite.thresholds import Check, check_plan, load_thresholds, violations
 from .render import (
     SuiteBar,
     SweepBar,
     err_console,
     out_console,
     print_atlas,
+    print_decision,
     print_events,
-    print_ranking,
 )
 
 __all__ = ["app", "bench_app"]
@@ -107,7 +107,9 @@ def _fail_input(exc: InputError) -> NoReturn:
     flag = FLAGS.get(field or "")
     if field is not None and flag is not None:
         message = (
-            flag + message[len(field) :] if message.startswith(field) else f"{flag}: {message}"
+            flag + message[len(field) :]
+            if message.startswith(f"{field} ")
+            else f"{flag}: {message}"
         )
     _fail(message)
 
@@ -132,7 +134,10 @@ def _run(
     tol = _tolerance(tolerance)
     try:
         checks: tuple[Check, ...] = () if fail_on is None else load_thresholds(fail_on)
-        bar = SuiteBar()
+        chosen = installed_engines(_engines(engines))
+        planned = [(spec, job) for spec in suite.scenarios for job in plan(spec, chosen)]
+        check_plan(checks, [(spec.name, job) for spec, job in planned])
+        bar = SuiteBar(_estimate([(job, spec.t_end) for spec, job in planned], workers, scheduler))
         try:
             done = run_suite(suite, out, engines=_engines(engines), progress=bar, force=force,
                              workers=workers, scheduler=scheduler, tolerance=tol)  # fmt: skip
@@ -145,7 +150,7 @@ def _run(
         rows = len(pd.read_parquet(results)) if results.exists() else 0
         typer.echo(f"stickslip: interrupted; {rows} finished rows kept in {results}", err=True)
         raise typer.Exit(EXIT_INTERRUPTED) from None
-    print_ranking(done.results)
+    print_decision(done.results, tol)
     o = done.outputs
     out_console.print(f"results: {o.results}\nreport: {o.report}\nrecordings: {o.directory}/*.rrd")
     if checks:
@@ -157,6 +162,18 @@ def _run(
             typer.echo(f"threshold exceeded: {line}", err=True)
         if broken:
             raise typer.Exit(EXIT_THRESHOLD)
+
+
+def _estimate(
+    runs: list[tuple[EngineRun, float]], workers: int | None, scheduler: str | None
+) -> str:
+    """The line a suite prints as it starts: its runs and their estimated time."""
+    if scheduler is not None:
+        cost = f"{describe(estimate_seconds(runs))} of compute, shared by the scheduler's workers"
+    else:
+        n = workers or os.cpu_count() or 1
+        cost = describe(estimate_seconds(runs, workers=n), workers=n)
+    return f"note: {len(runs)} engine runs, {cost}"
 
 
 def _tolerance(value: str | None) -> float:
@@ -443,7 +460,7 @@ def solve_command(
     sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
     print_events(spec, sol.events, max_events)
     if png is not None and rrd is not None:
-        fig = report.reference_figure(spec, sol)
+        fig = figures.reference_figure(spec, sol)
         png.write_bytes(base64.b64decode(fig.png))
         grid = sol.sample(time_grid(spec))
         write_recording(rrd, spec.name, grid, sol.events, [])

@@ -40,8 +40,8 @@ __all__ = [
     "failure_line",
     "out_console",
     "print_atlas",
+    "print_decision",
     "print_events",
-    "print_ranking",
 ]
 
 out_console = Console()
@@ -66,15 +66,19 @@ class SuiteBar:
     The bar appears only once the runner has checked its input and starts the runs, so a
     bad-input message stays alone on stderr. A failed run is one line under the bar (its
     title and the first line of its message, cut to the terminal's width); the whole
-    message is in the results' ``message`` column.
+    message is in the results' ``message`` column. ``note`` (e.g. the estimated time) is
+    printed as the bar starts, after the input checks.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, note: str = "") -> None:
         self.bar = _progress_bar("{task.description}")
         self.task = self.bar.add_task("starting", total=None)
         self.started = False
+        self.note = note
 
     def start(self, total: int) -> None:
+        if self.note:
+            err_console.print(self.note, markup=False, highlight=False)
         self.bar.update(self.task, total=total)
         self.bar.start()
         self.started = True
@@ -133,7 +137,7 @@ class SweepBar:
             )
 
 
-def print_ranking(results: pd.DataFrame, tolerance: float | None = None) -> None:
+def print_decision(results: pd.DataFrame, tolerance: float | None = None) -> None:
     """Per scenario and engine, whether the paper's law meets the tolerance and with the
     cheapest passing step (`compare.suite.decision`; the report's first screen, short)."""
     tol = decision.DEFAULT_TOLERANCE if tolerance is None else tolerance

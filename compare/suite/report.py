@@ -31,14 +31,7 @@ from ..engine_runs import seconds
 from ..files import atomic_write
 from . import decision
 from .decision import DEFAULT_TOLERANCE, ERROR_METRIC
-from .figures import (
-    Figure,
-    cost_accuracy_figure,
-    error_vs_dt_figure,
-    paper_figures,
-    reference_figure,  # noqa: F401  (callers move to `figures` with the suite's Dask runner)
-    scenario_figures,  # noqa: F401
-)
+from .figures import Figure, cost_accuracy_figure, error_vs_dt_figure, paper_figures
 
 if TYPE_CHECKING:
     from .suite_file import Suite, SuiteScenario

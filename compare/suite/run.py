@@ -45,6 +45,7 @@ from ..engine_runs import EngineRun, expand, installed_engines
 from ..files import InputError, atomic_write, prepare_outputs
 from ..metrics import summarize
 from . import report
+from .figures import Figure, scenario_figures
 from .recording import Recording
 from .suite_file import Suite, SuiteScenario
 
@@ -153,7 +154,7 @@ class SuiteRun:
 
     outputs: Outputs
     results: pd.DataFrame
-    figures: dict[str, list[report.Figure]] = field(default_factory=dict)
+    figures: dict[str, list[Figure]] = field(default_factory=dict)
 
 
 def run_suite(
@@ -327,11 +328,11 @@ class _ScenarioRuns:
             self._open().add(job, run)
             self.recorded += 1
 
-    def draw(self) -> list[report.Figure]:
+    def draw(self) -> list[Figure]:
         """The scenario's figures, from its finest-dt runs in plan order (then let go)."""
         finest = [] if self.finest is None else [self.finest[k] for k in sorted(self.finest)]
         self.finest = None
-        return report.scenario_figures(self.spec, self.sol, finest)
+        return scenario_figures(self.spec, self.sol, finest)
 
     def close(self) -> None:
         """Close the complete recording: it appears at its path."""
@@ -358,7 +359,7 @@ def _run_engines(
     *,
     scheduler: str | None,
     workers: int | None,
-) -> dict[str, list[report.Figure]]:
+) -> dict[str, list[Figure]]:
     """Run every planned engine run on Dask, longest first; add each row to ``table`` and
     each run to its scenario as it finishes; return the figures of each scenario."""
     figures = {sc.spec.name: sc.draw() for sc in scenarios if sc.drawable}
