@@ -14,6 +14,9 @@ Shared by them, at this level:
   mode, profile, dt) and its one validation path.
 - `compare.events`: stick/slide segmentation of sampled runs, event extraction, matching.
 - `compare.metrics`: the fidelity metrics, pure functions of two trajectories.
+- `compare.classic_law`: where the paper's friction law and the classic Coulomb law part.
+- `compare.cost`: estimated run times, from measured steps per second.
+- `compare.cluster`: the Dask client the suite and the sweep share.
 - `compare.event_located`: an independent event-located integrator (scipy's solve_ivp)
   that the tests and the reference benchmark check the exact solver against.
 - `compare.files`: `InputError`, TOML input, output directories, atomic writes.
