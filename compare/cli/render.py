@@ -145,8 +145,8 @@ def print_decision(results: pd.DataFrame, tolerance: float | None = None) -> Non
     cheapest = decision.cheapest_passing(judged[judged["paper_law"]])
     variants = list(dict.fromkeys(judged["variant"]))
     table = Table(
-        title=f"max |x - x_ref| <= {tol:g} x_s with the paper's law? ✓ and the cheapest "
-        + escape("passing dt [s], or ✗ and the best error [x_s]"),
+        title=Text(f"max |x - x_ref| <= {tol:g} x_s with the paper's law?"),
+        caption=Text("✓: the cheapest passing dt [s]; ✗: the best error [x_s]"),
         box=box.SIMPLE_HEAD,
     )
     table.add_column("scenario", no_wrap=True)
