@@ -253,16 +253,13 @@ def _ranking(
     named = {scenario for scenario, _ in shared}
     scenarios = tuple(s for s in dict.fromkeys(judged["scenario"]) if s in named)
     variants = sorted({c[0] for c in members})
+    over = f"the {len(scenarios)} scenarios they all ran" if len(scenarios) > 1 else "the scenario"
     if first:
-        label = (
-            f"{len(members)} configurations of {len(variants)} engine variants over the "
-            f"{len(scenarios)} scenarios they all ran"
-        )
+        label = f"{len(members)} configurations of {len(variants)} engine variants over {over}"
     else:
         label = (
             f"Ranked apart: the configurations that ran only some scenarios, beside every "
-            f"configuration that ran the same ({len(scenarios)} scenario"
-            f"{'s' if len(scenarios) != 1 else ''}: {', '.join(scenarios)})"
+            f"configuration that ran the same ({', '.join(scenarios)})"
         )
     return Ranking(label, scenarios, table, rows)
 

@@ -258,6 +258,14 @@ def _decision_matrix(
     )
 
 
+def _passing_summary(passing: int, scenarios: int) -> str:
+    """``3 of 8 scenarios have an engine that passes ...``, or the one scenario's verdict."""
+    if scenarios == 1:
+        verdict = "an engine passes" if passing else "no engine passes"
+        return f"In this scenario {verdict} with the paper's law."
+    return f"{passing} of {scenarios} scenarios have an engine that passes with the paper's law."
+
+
 def _first_screen(
     judged: pd.DataFrame,
     suite: Suite,
@@ -291,8 +299,7 @@ def _first_screen(
     )
     return (
         f'<section id="decision"><p class="lead">{len(judged)} engine runs; '
-        f"{passing['scenario'].nunique()} of {len(suite.scenarios)} scenarios have an engine "
-        f"that passes with the paper's law. {explain}</p>"
+        f"{_passing_summary(passing['scenario'].nunique(), len(suite.scenarios))} {explain}</p>"
         f"{_decision_matrix(judged, suite, classic_stops)}"
         f'<div class="first"><div class="chart">{_figure_html(chart) if chart else ""}</div>'
         f'<div class="ties">{why}</div></div></section>'
