@@ -277,7 +277,7 @@ def test_ctrl_c_to_the_process_group_keeps_rows_and_closes_the_cluster(tmp_path:
         assert time.monotonic() - start < 20
         assert proc.returncode == 130, stderr
         assert "Traceback" not in stderr and "Exception ignored" not in stderr
-        assert len(stderr.splitlines()) <= 2  # the bar, the line that says what was kept
+        assert len(stderr.splitlines()) <= 3  # the estimate, the bar, the line saying what was kept
         rows = pd.read_parquet(results)
         assert 1 <= len(rows) < 16
         assert f"interrupted; {len(rows)} finished rows kept" in stderr
