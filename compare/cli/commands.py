@@ -173,7 +173,8 @@ def _estimate(
     else:
         n = workers or os.cpu_count() or 1
         cost = describe(estimate_seconds(runs, workers=n), workers=n)
-    return f"note: {len(runs)} engine runs, {cost}"
+    # measured on the README's compare example: 18 s of runs in a 35 s command
+    return f"note: {len(runs)} engine runs, {cost} (start-up and the report add ~20 s)"
 
 
 def _tolerance(value: str | None) -> float:
@@ -340,7 +341,7 @@ V0Opt = Annotated[
 ]
 
 
-@app.command("suite")
+@app.command("suite", short_help="Run a suite of scenarios on the engines.")
 def suite_command(
     suite: SuiteOpt = None,
     engines: EnginesOpt = None,
@@ -632,7 +633,7 @@ def sweep_command(
     out_console.print(f"rows: {out / CELLS_DIR}/\nsummary: {written.summary_path}\n{figures}")
 
 
-@app.command("view")
+@app.command("view", short_help="Open a recording in the rerun viewer.")
 def view_command(
     recording: Annotated[Path, typer.Argument(help="A .rrd recording.")],
     web: Annotated[
