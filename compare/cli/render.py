@@ -78,7 +78,7 @@ class SuiteBar:
 
     def start(self, total: int) -> None:
         if self.note:
-            err_console.print(self.note, markup=False, highlight=False)
+            err_console.print(self.note, markup=False, highlight=False, soft_wrap=True)
         self.bar.update(self.task, total=total)
         self.bar.start()
         self.started = True
