@@ -219,10 +219,14 @@ class Engine(ABC):
        the samples span, record_every, wall time) over whatever the adapter returned.
     10. On failure it raises (any `Exception`) or returns
         ``Trajectory.failed(spec.scenario, message, meta=meta)`` for a failure it detects
-        itself (e.g. a contact lost). The base turns an exception into a failed
-        trajectory with ``"ExcType: message"``, and a non-finite x, v or friction into
-        one with ``"non-finite state (diverged)"``; `simulate` never raises for what the
-        engine does, only for bad arguments.
+        itself (e.g. a contact lost). An engine's own report that the simulation went
+        unstable is such a failure, with the engine's words as the message, even where
+        the engine recovers and steps on (MuJoCo counts its "Nan, Inf or huge value"
+        warnings in ``MjData.warning`` and resets the state): the samples are then not
+        the system's, and an ``ok`` trajectory must never carry them. The base turns an
+        exception into a failed trajectory with ``"ExcType: message"``, and a non-finite
+        x, v or friction into one with ``"non-finite state (diverged)"``; `simulate` never
+        raises for what the engine does, only for bad arguments.
     11. Deterministic: the same spec gives the same arrays, bit for bit, in any order of
         runs and in a fresh process.
     12. No state left behind: a run builds its own model (world, client, space) and

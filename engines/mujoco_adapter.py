@@ -16,6 +16,11 @@ MuJoCo has one friction coefficient. ``"kinetic"`` and ``"static"`` keep it cons
 run in C through `mujoco.rollout`; ``"switch"`` emulates the paper's law (eqs. 1, 15) in
 a stepping loop: mu_s while stuck, mu_k while sliding, a stick beginning only where the
 friction needed to stick is within the kinetic bound.
+
+A run in which MuJoCo warned that the simulation is unstable (`UNSTABLE_WARNINGS`) is a
+failed run with MuJoCo's message: MuJoCo resets the state to the model's and steps on, so
+the samples after the warning are not the system's (at alpha = 1e12 such a run looked
+``ok`` with an error of 5e11 x_s).
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from reference import Scenario, Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
 
-__all__ = ["SLIP_CHECKS", "MujocoContact", "MujocoJoint"]
+__all__ = ["SLIP_CHECKS", "UNSTABLE_WARNINGS", "MujocoContact", "MujocoJoint"]
 
 FloatArray = NDArray[np.float64]
 
@@ -50,6 +55,10 @@ PLATE_BANDWIDTH_DT = 0.2
 #: (sliding). The Newton solver and the NoSlip sweep clamp friction at the bound to
 #: rounding; a held stick stays further from it than 1e-6 except at the instant it slips.
 SATURATION_TOL = 1e-6
+#: MuJoCo's warnings that the simulation is unstable: a NaN, an Inf or a value beyond
+#: mjMAXVAL (1e10) in qpos, qvel, qacc or ctrl. MuJoCo counts them in ``MjData.warning``
+#: and, unless told not to, resets the state and goes on; a run with any is failed.
+UNSTABLE_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
 
 
 @dataclass(frozen=True)
@@ -127,6 +136,9 @@ class _MujocoEngine(Engine):
                 model, data, state0, control[None], initial_warmstart=warm[None]
             )
             states, sensors = states[0], sensors[0]
+        unstable = _unstable(data)
+        if unstable:
+            return Trajectory.failed(s, unstable, meta=meta)
         states = np.vstack([state0, states[:-1]])
         return self._trajectory(spec, meta, layout, states, sensors)
 
@@ -314,6 +326,21 @@ def _layout(model: Any) -> _Layout:
     qpos = size(model, mujoco.mjtState.mjSTATE_TIME)
     qvel = qpos + size(model, mujoco.mjtState.mjSTATE_QPOS)
     return _Layout(qpos, qvel, size(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+
+
+def _unstable(data: Any) -> str:
+    """MuJoCo's own report that a run went unstable (`UNSTABLE_WARNINGS` counted in
+    ``data.warning``) in its words, with the count; empty when it did not."""
+    import mujoco
+
+    for name in UNSTABLE_WARNINGS:
+        kind = getattr(mujoco.mjtWarning, name)
+        stat = data.warning[int(kind)]
+        if stat.number:
+            text = mujoco.mju_warningText(kind, stat.lastinfo)
+            count = f"{stat.number} warning" + ("s" if stat.number != 1 else "")
+            return f"MuJoCo: {text} ({count})"
+    return ""
 
 
 def _need_seen(friction: float, bound: float) -> float:

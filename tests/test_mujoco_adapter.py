@@ -9,6 +9,8 @@ constraints creep during a stick, and the stick-slip is lost.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from engine_cases import (
@@ -208,3 +210,19 @@ def test_contact_reports_normal_force() -> None:
 def test_bad_slip_check() -> None:
     with pytest.raises(ValueError, match="slip_check must be one of"):
         MujocoJoint(slip_check="late")
+
+
+@pytest.mark.parametrize("friction", ["kinetic", "switch"])  # rollout in C, stepping loop
+@pytest.mark.parametrize("name", VARIANTS)
+def test_an_unstable_run_is_failed_with_mujocos_warning(
+    name: str, friction: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """At alpha = 1e12 MuJoCo warns "Nan, Inf or huge value ... The simulation is unstable"
+    and resets the state: the run must not come back ``ok`` (it did, with an error of
+    5e11 x_s), but failed with MuJoCo's words."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warnings to ./MUJOCO_LOG.TXT
+    s = Scenario.from_dimensionless(alpha=1e12, Omega=0.4, eta=2 / 3)
+    run = REGISTRY[name].simulate(s, t_end=0.1 * s.period_b, dt=DT, friction=friction)
+    assert run.status == "failed"
+    assert run.message.startswith("MuJoCo: Nan, Inf or huge value in ")
+    assert "The simulation is unstable" in run.message and "warning" in run.message
