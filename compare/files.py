@@ -53,12 +53,22 @@ class OutputError(InputError):
 
 def read_toml(path: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
     """Parse the TOML file ``path``; an unreadable or malformed file raises ``error`` with a
-    one-line message naming the file and ``what`` it was meant to be."""
+    one-line message naming the file and ``what`` it was meant to be.
+
+    A file that is not UTF-8 text (TOML is UTF-8 by definition) is malformed too: the
+    message names the first byte that does not decode and where it is.
+    """
     try:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except OSError as exc:
-        raise error(f"{path}: cannot read the {what} ({exc.strerror})") from None
+        raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        bad = exc.object[exc.start : exc.start + 1]
+        raise error(
+            f"{path}: not valid TOML: the {what} must be UTF-8 text, got byte 0x{bad.hex()} "
+            f"at offset {exc.start}"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: not valid TOML: {exc}") from None
 

@@ -44,6 +44,31 @@ paper's wiper blade (section 5: 4.7e-4 kg, 200 N/m, 0.6, 0.7 N)::
     frequency = 2.0       # [Hz]
 
 Every problem is reported as a `SuiteError` naming the file, the scenario and the field.
+
+Bounds
+------
+Beyond these the numbers stop meaning anything, so a scenario past one is refused (each
+message says the bound and why):
+
+- ``alpha`` (or A / x_s from ``amplitude``), ``|x0|`` [x_s] and ``|v0|`` [x_s omega] at
+  most `MAX_MAGNITUDE` = 1e6. The exact reference rounds like its state: measured against
+  the independent integrator (`compare.event_located`), its position error is
+  ~1.5e-13 x_s times the magnitude (1.5e-7 x_s at 1e6, far below any engine's error); the
+  integrator itself fails at 1e8, so nothing checks the reference past ~1e7, and at 1e12
+  the rounding (~0.2 x_s) is as large as the errors being measured.
+- ``Omega`` (or 2 pi f / omega from ``frequency``) in `OMEGA_RANGE` = [1e-4, 1e4]: below,
+  one plate period is more than 1e4 natural periods (2e5 steps at the coarsest step the
+  engines take, T_n / 20) and the reference's event times, found through Omega t, lose
+  ~eps / Omega of a natural period; above, one engine step spans hundreds of plate
+  periods, and the reference is checked only to Omega = 1e2 (the independent integrator)
+  and for missed zeros by dense sampling to 1e5.
+- ``periods`` at most `MAX_PERIODS` = 1e6 (the reference keeps a row per event, about two
+  a plate period at high Omega), and t_end long enough for one step of every ``dt`` but at
+  most `MAX_STEPS` = 1e7 steps of the finest: an engine run's worker peaks at ~330 bytes
+  a step (its samples, the reference on its grid, the metrics), 3.3 GB at the bound.
+- ``name`` at most `MAX_NAME_LENGTH` characters: it names the recording ``NAME.rrd``,
+  whose temporary file while it is written is ``.NAME.rrd.<32 hex>.partial``, and file
+  systems take names of at most 255 bytes.
 """
 
 from __future__ import annotations
@@ -74,6 +99,17 @@ __all__ = [
 
 #: A scenario name becomes a file name (its recording), so it is kept portable.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+#: The longest name: 255 bytes (NAME_MAX of ext4, XFS, btrfs, APFS, NTFS) less the 46
+#: characters the recording's temporary file adds, ``.NAME.rrd.<32 hex>.partial``.
+MAX_NAME_LENGTH = 255 - len("..rrd.") - 32 - len(".partial")
+#: Largest alpha, |x0| [x_s] and |v0| [x_s omega] (the module's "Bounds").
+MAX_MAGNITUDE = 1e6
+#: The range of Omega (the module's "Bounds").
+OMEGA_RANGE = (1e-4, 1e4)
+#: Most plate periods of a scenario (the module's "Bounds").
+MAX_PERIODS = 1e6
+#: Most engine steps of a run, at the scenario's finest dt (the module's "Bounds").
+MAX_STEPS = 10_000_000
 
 #: Fields a ``[defaults]`` table may set, with the value used when neither sets it.
 DEFAULTS: dict[str, Any] = {
@@ -95,6 +131,8 @@ ALTERNATIVES = (
 )
 ONE_WAY = tuple(key for pair in ALTERNATIVES for key in pair[:2])
 OPTIONAL = ("description", "x0", "v0")
+#: The block, spring and load fields (the paper's wiper blade by default).
+BLOCK = ("mass", "stiffness", "mu_s", "load")
 SCENARIO_FIELDS = ("name", *ONE_WAY, *OPTIONAL, *DEFAULTS)
 #: The scenario fields that are numbers (``dt`` is a list of them, checked on its own).
 NUMBERS = (*ONE_WAY, "x0", "v0", "periods", "mass", "stiffness", "mu_s", "load")
@@ -290,11 +328,18 @@ def _scenario(table: Mapping[str, Any], at: _At) -> SuiteScenario:
             "name",
             f"must be letters, digits, '_', '-' or '.' (it names the recording file), got {name!r}",
         )
+    if len(name) > MAX_NAME_LENGTH:
+        raise at.field(
+            "name",
+            f"must be at most {MAX_NAME_LENGTH} characters (it names the recording file, "
+            f"and with its temporary file's 46 more it must fit in 255), got {len(name)}",
+        )
     num = {k: _number(table[k], at, k) for k in NUMBERS if table.get(k) is not None}
     scenario = _system(num, at)
-    if not num["periods"] > 0:
-        raise at.field("periods", f"must be > 0, got {num['periods']!r}")
+    _bounded(scenario, num, at)
     engines = _choices(table["engines"], tuple(REGISTRY), at, "engines")
+    dts = _dts(table["dt"], scenario, engines or tuple(REGISTRY), at)
+    _duration(num["periods"], scenario, dts, at)
     return SuiteScenario(
         name=name,
         description=_string(table.get("description", ""), at, "description"),
@@ -302,7 +347,7 @@ def _scenario(table: Mapping[str, Any], at: _At) -> SuiteScenario:
         periods=num["periods"],
         x0=num.get("x0"),
         v0=num.get("v0"),
-        dts=_dts(table["dt"], scenario, engines or tuple(REGISTRY), at),
+        dts=dts,
         engines=engines,
         frictions=_choices(table["frictions"], FRICTION_MODES, at, "frictions"),
         profiles=_choices(table["profiles"], PROFILES, at, "profiles"),
@@ -323,6 +368,7 @@ def _system(num: Mapping[str, float], at: _At) -> Scenario:
             raise at.error(f"{at.spell(si)} or {at.spell(group)} is required ({quantity})", si)
     if "frequency" in num and not num["frequency"] > 0:
         raise at.field("frequency", f"must be > 0 Hz, got {num['frequency']!r}")
+    _block_scales(num, at)
     si_given = {
         "amplitude": num.get("amplitude"),
         "omega_b": None if "frequency" not in num else 2.0 * math.pi * num["frequency"],
@@ -347,6 +393,80 @@ def _system(num: Mapping[str, float], at: _At) -> Scenario:
             text = f"= {num['load']:g} N leaves no positive normal force: {exc}"
             raise at.field("load", text) from None
         raise at.error(str(exc)) from None
+
+
+def _block_scales(num: Mapping[str, float], at: _At) -> None:
+    """Refuse a block, spring and load whose scales -- the normal force N = m g + P, the
+    unit of length x_s = mu_s N / k, the natural frequency omega = sqrt(k / m) -- are not
+    finite positive numbers (overflow or underflow of valid fields; the fields' own ranges
+    are the `Scenario`'s to check)."""
+    m, k, mu_s, load = (num[key] for key in BLOCK)
+    n = m * WIPER["gravity"] + load
+    if not (m > 0 and k > 0 and mu_s > 0 and n > 0):
+        return
+    for what, value, unit in (
+        ("the normal force N = m g + P", n, "N"),
+        ("x_s = mu_s N / k", mu_s * n / k, "m"),
+        ("omega = sqrt(k / m)", math.sqrt(k / m), "rad/s"),
+    ):
+        if not (math.isfinite(value) and value > 0):
+            given = ", ".join(f"{at.spell(key)} = {num[key]:g}" for key in BLOCK)
+            raise at.error(f"{what} must be a finite number > 0 {unit}, got {value:g} {unit} "
+                           f"(from {given})")  # fmt: skip
+
+
+def _bounded(scenario: Scenario, num: Mapping[str, float], at: _At) -> None:
+    """Refuse magnitudes past the module's "Bounds", naming the field the user gave (an SI
+    field is named with the group it makes)."""
+    alpha, omega = scenario.alpha, scenario.Omega
+    if not alpha <= MAX_MAGNITUDE:
+        given = "alpha" if "alpha" in num else "amplitude"
+        got = f"{alpha!r}" if given == "alpha" else f"{num[given]!r} m (alpha = {alpha:.3g})"
+        raise at.field(
+            given,
+            f"must give alpha = A / x_s <= {MAX_MAGNITUDE:g} (beyond it the exact reference "
+            f"rounds to ~1.5e-13 alpha x_s and nothing checks it), got {got}",
+        )
+    low, high = OMEGA_RANGE
+    if not low <= omega <= high:
+        given = "Omega" if "Omega" in num else "frequency"
+        got = f"{omega!r}" if given == "Omega" else f"{num[given]!r} Hz (Omega = {omega:.3g})"
+        raise at.field(
+            given,
+            f"must give Omega in [{low:g}, {high:g}] (outside it a plate period is over 1e4 "
+            f"natural periods or one engine step spans many plate periods), got {got}",
+        )
+    for key, unit in (("x0", "x_s"), ("v0", "x_s omega")):
+        if key in num and not abs(num[key]) <= MAX_MAGNITUDE:
+            raise at.field(
+                key,
+                f"must be within +-{MAX_MAGNITUDE:g} [{unit}] (beyond it the exact reference "
+                f"rounds to ~1.5e-13 of it in x_s and nothing checks it), got {num[key]!r}",
+            )
+
+
+def _duration(periods: float, scenario: Scenario, dts: tuple[float, ...], at: _At) -> None:
+    """Refuse a duration with no step of some dt, or past `MAX_PERIODS` or `MAX_STEPS`."""
+    if not 0 < periods <= MAX_PERIODS:
+        raise at.field(
+            "periods",
+            f"must be > 0 and <= {MAX_PERIODS:g} (the exact reference keeps a row per event, "
+            f"about two a plate period), got {periods!r}",
+        )
+    t_end = periods * scenario.period_b
+    if t_end < dts[-1]:
+        raise at.field(
+            "periods",
+            f"must give t_end = periods x T_b >= dt = {dts[-1]:g} s (one step of every dt), "
+            f"got {periods!r} (t_end = {t_end:.3g} s)",
+        )
+    steps = t_end / dts[0]
+    if not steps <= MAX_STEPS:
+        raise at.field(
+            "periods",
+            f"must give at most {MAX_STEPS:.0e} steps of dt = {dts[0]:g} s a run (~330 bytes "
+            f"of memory a step), got {periods!r} (t_end = {t_end:.3g} s, {steps:.3g} steps)",
+        )
 
 
 def _dts(value: Any, scenario: Scenario, engines: tuple[str, ...], at: _At) -> tuple[float, ...]:
