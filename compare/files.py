@@ -11,20 +11,25 @@ from __future__ import annotations
 
 import glob
 import os
+import shutil
 import tempfile
 import tomllib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "MIN_FREE_TO_RECORD",
     "InputError",
     "OutputError",
     "atomic_write",
+    "check_free_to_record",
     "prepare_outputs",
     "read_toml",
     "remove_outputs",
     "temporaries",
+    "writing",
 ]
 
 
@@ -71,6 +76,72 @@ def read_toml(path: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: not valid TOML: {exc}") from None
+
+
+@contextmanager
+def writing(
+    path: Path, what: str, *, errors: tuple[type[Exception], ...] = (OSError,)
+) -> Iterator[None]:
+    """Report a failure to write the output ``path`` (``what`` it is, e.g. ``"results"``)
+    as an `OutputError` of one line: the reason and the space left where it goes (a full
+    disk is the usual cause).
+
+    ``errors`` are the exceptions that mean the write failed: `OSError`, and for a writer
+    that reports its file's errors in its own way (rerun's recording raises
+    ``RuntimeError("File-writer thread shut down prematurely")`` on a full disk) that one
+    too. What was written before stays: every output is written to a temporary file and
+    renamed, so the previous complete file is left (`atomic_write`).
+
+    Raises
+    ------
+    OutputError
+        ``"cannot write the results out/results.parquet (No space left on device; 0 B
+        free there)"``.
+    """
+    try:
+        yield
+    except errors as exc:
+        reason = (exc.strerror if isinstance(exc, OSError) else None) or str(exc)
+        try:
+            reason += f"; {_size(shutil.disk_usage(path.parent).free)} free there"
+        except OSError:
+            pass  # the directory itself is gone: the reason says enough
+        raise OutputError(f"cannot write the {what} {path} ({reason})") from None
+
+
+#: Free bytes a rerun recording needs where it is written before it is started. rerun's
+#: ``save`` (0.41) never returns when its file cannot be written as it opens (its sink's
+#: flush waits on a writer thread that died with ENOSPC: seen on a tmpfs with ~20 kB
+#: left), so a recording is not started on a disk this close to full; what a recording
+#: writes later fails with an error rerun does raise (`writing`).
+MIN_FREE_TO_RECORD = 1_000_000
+
+
+def check_free_to_record(path: Path) -> None:
+    """Refuse to start the recording ``path`` where its directory has less than
+    `MIN_FREE_TO_RECORD` bytes free.
+
+    Raises
+    ------
+    OutputError
+        ``"cannot write the recording out/s.rrd (21 kB free there, under the 1 MB a
+        recording needs to start)"``.
+    """
+    free = shutil.disk_usage(path.parent).free
+    if free < MIN_FREE_TO_RECORD:
+        raise OutputError(
+            f"cannot write the recording {path} ({_size(free)} free there, under the "
+            f"{_size(MIN_FREE_TO_RECORD)} a recording needs to start)"
+        )
+
+
+def _size(n: float) -> str:
+    """``n`` bytes in words: ``0 B``, ``12 kB``, ``3.4 GB``."""
+    for unit in ("B", "kB", "MB", "GB"):
+        if n < 1000:
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} TB"
 
 
 def prepare_outputs(directory: Path, paths: Iterable[Path], *, force: bool = False) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,7 @@ from compare.engine_runs import installed_engines
 from compare.files import InputError, OutputError
 from compare.suite.report import ERROR_METRIC
 from compare.suite.run import plan, run_suite
-from compare.suite.suite_file import SuiteError, default_suite_path, load_suite
+from compare.suite.suite_file import SuiteError, default_suite_path, load_suite, parse_suite
 from engines import REGISTRY
 from reference.maps import region
 
@@ -217,3 +218,32 @@ def test_outputs_are_never_overwritten(tmp_path: Path) -> None:
     blocker.write_text("")
     with pytest.raises(OutputError, match="not writable"):
         run_suite(suite, blocker / "out")
+
+
+def test_a_failed_reference_is_a_failed_scenario_and_the_suite_goes_on(tmp_path: Path) -> None:
+    """A scenario whose exact solver raises (x0 = 1e300 x_s, past the suite file's bounds,
+    built directly: "slide end not found after 200000 certified steps") is a failed
+    scenario -- each of its runs a failed row with the solver's message, none run, no
+    recording -- and the scenarios after it run, the report is written."""
+    body = {"alpha": 3.0, "Omega": 0.4, "eta": 2 / 3, "periods": 1}
+    defaults = {"dt": [1e-4], "engines": ["pymunk"], "frictions": ["switch", "kinetic"],
+                "profiles": ["tuned"]}  # fmt: skip
+    names = ("before", "huge", "after")
+    suite = parse_suite(
+        {"defaults": defaults, "scenario": [{"name": n, **body} for n in names]}, source="x"
+    )
+    huge = dataclasses.replace(suite.scenarios[1], x0=1e300)
+    suite = dataclasses.replace(suite, scenarios=(suite.scenarios[0], huge, suite.scenarios[2]))
+    done = run_suite(suite, tmp_path, workers=1)
+    rows = pd.read_parquet(tmp_path / "results.parquet")
+    assert list(rows["scenario"]) == ["before", "before", "huge", "huge", "after", "after"]
+    failed = rows[rows["scenario"] == "huge"]
+    assert set(failed["status"]) == {"failed"}
+    assert all(m.startswith("exact reference failed: RuntimeError: slide end not found")
+               for m in failed["message"])  # fmt: skip
+    assert set(rows[rows["scenario"] != "huge"]["status"]) == {"ok"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "after.rrd", "before.rrd", "report.html", "results.parquet"
+    ]  # fmt: skip
+    assert "huge" in (tmp_path / "report.html").read_text()
+    assert done.figures["huge"] == [] and done.figures["after"]

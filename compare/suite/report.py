@@ -463,6 +463,16 @@ document.querySelectorAll("table.sortable").forEach(function (table) {
 """
 
 
+def _classic_stops(spec: SuiteScenario) -> list[Event]:
+    """Where the classic Coulomb law would stick instead (`classic_law_stops`); none for a
+    scenario whose exact reference fails (the runner made its rows failed, saying why)."""
+    try:
+        sol = solve(spec.scenario, spec.t_end, x0=spec.x0_si, v0=spec.v0_si)
+    except Exception:  # the same failure as the runner's: its rows carry the message
+        return []
+    return classic_law_stops(sol)
+
+
 def write_report(
     path: str | Path,
     suite: Suite,
@@ -490,10 +500,7 @@ def write_report(
     tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
     judged = decision.judge(results, tol)
     rankings = decision.rankings(judged)
-    classic_stops = {
-        spec.name: classic_law_stops(solve(spec.scenario, spec.t_end, x0=spec.x0_si, v0=spec.v0_si))
-        for spec in suite.scenarios
-    }
+    classic_stops = {spec.name: _classic_stops(spec) for spec in suite.scenarios}
     best = decision.best_at_each_dt(judged[judged["paper_law"]]) if len(judged) else judged
     best = best.assign(verdict=[_verdict(r) for r in best.to_dict("records")])
     parts = [

@@ -1,6 +1,9 @@
 """The suite runner: solve each scenario exactly, run the engines, keep every row on disk.
 
-Each scenario's reference is solved once (`reference.solve`), in this process. Every engine
+Each scenario's reference is solved once (`reference.solve`), in this process; a scenario
+whose reference fails is a failed scenario -- each of its runs a failed row with the
+solver's message, none of them run, no recording or figures -- and the suite goes on. Every
+engine
 variant x friction mode x profile x dt of every scenario is then one task on a Dask
 cluster (`compare.cluster`: an embedded LocalCluster, one single-threaded worker process
 per core, or a running scheduler): the worker runs the engine, samples the reference on the
@@ -17,7 +20,8 @@ cluster, is a row with its message, never a crash. Each scenario's rerun recordi
 its runs in plan order too: a run that finishes early waits until those planned before it
 are recorded, and the recording is closed with its last run. A scenario's figures are drawn
 as soon as its finest-dt runs are in (they finish first); at the end the HTML report
-completes the output directory.
+completes the output directory. A file that cannot be written (a full disk) stops the suite
+with an `OutputError` naming it; the files written before it stay whole.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import threading
 import time
 import uuid
 from collections.abc import Iterator, Sequence
-from contextlib import ExitStack, contextmanager
+from contextlib import AbstractContextManager, ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -42,7 +46,7 @@ from reference.maps import region
 
 from ..cluster import Call, as_finished, check_workers, dask_client
 from ..engine_runs import EngineRun, expand, installed_engines
-from ..files import InputError, atomic_write, prepare_outputs
+from ..files import InputError, atomic_write, check_free_to_record, prepare_outputs, writing
 from ..metrics import summarize
 from . import report
 from .figures import Figure, scenario_figures
@@ -124,7 +128,8 @@ class ResultsFile:
         """Add ``row``, the run at ``position`` of the plan, and replace the file with one
         holding every row so far, in plan order."""
         self._rows[position] = row
-        atomic_write(self.path, lambda tmp: self.frame().to_parquet(tmp, index=False))
+        with writing(self.path, "results"):
+            atomic_write(self.path, lambda tmp: self.frame().to_parquet(tmp, index=False))
 
     @property
     def rows(self) -> list[dict[str, Any]]:
@@ -207,7 +212,11 @@ def run_suite(
         or an unreachable scheduler (``field = "scheduler"``).
     OutputError
         When the output directory cannot be written or (without ``force``) already holds
-        an output.
+        an output, or an output cannot be written during the run (a full disk: the files
+        written before stay whole).
+
+    A scenario whose exact reference fails (the solver raises) raises nothing: its runs
+    are failed rows with the solver's message, and the other scenarios run.
     """
     progress = progress or _Silent()
     check_workers(workers)
@@ -230,7 +239,8 @@ def run_suite(
     figures = _run_engines(scenarios, table, progress, scheduler=scheduler, workers=workers)
     progress.running("report")
     results = table.frame()
-    report.write_report(outputs.report, suite, results, figures, tolerance=tolerance)
+    with writing(outputs.report, "report"):
+        report.write_report(outputs.report, suite, results, figures, tolerance=tolerance)
     return SuiteRun(outputs, results, figures)
 
 
@@ -246,6 +256,9 @@ class _ScenarioRuns:
     """One scenario of a running suite: its exact solution, its planned runs, and its
     recording and figures, which take the runs in plan order as they come.
 
+    A scenario whose exact solution failed (``sol`` None, ``error`` the solver's message)
+    runs nothing: `unsolved` gives its failed rows, and it has no recording or figures.
+
     A run that finishes before runs planned ahead of it waits to be recorded (`add`); the
     recording is closed once the last one is in (`close`). The figures need only the
     finest-dt runs, the first to finish (the longest runs go first): they are drawn as soon
@@ -255,13 +268,15 @@ class _ScenarioRuns:
     def __init__(
         self,
         spec: SuiteScenario,
-        sol: Solution,
+        sol: Solution | None,
         jobs: list[EngineRun],
         first: int,
         columns: dict[str, Any],
         path: Path,
+        error: str = "",
     ) -> None:
         self.spec, self.sol, self.jobs, self.path = spec, sol, jobs, path
+        self.error = error
         self.first = first  # the plan position (over the suite) of jobs[0]
         self.columns = columns  # the scenario's columns of every row
         self.waiting: dict[int, Trajectory] = {}
@@ -276,15 +291,32 @@ class _ScenarioRuns:
     def solve(
         cls, suite: Suite, spec: SuiteScenario, jobs: list[EngineRun], first: int, outputs: Outputs
     ) -> _ScenarioRuns:
-        """Solve ``spec`` exactly (timed: the row's ``reference_wall_time``)."""
+        """Solve ``spec`` exactly (timed: the row's ``reference_wall_time``); a solver that
+        raises leaves the scenario unsolved, with its message."""
         start = time.perf_counter()
-        sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
+        sol: Solution | None = None
+        error = ""
+        try:
+            sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
+        except Exception as exc:  # the reference's failure is this scenario's, not the suite's
+            error = f"exact reference failed: {type(exc).__name__}: {exc}"
         columns = _scenario_columns(suite, spec, time.perf_counter() - start)
-        return cls(spec, sol, jobs, first, columns, outputs.recordings[spec.name])
+        return cls(spec, sol, jobs, first, columns, outputs.recordings[spec.name], error)
+
+    def unsolved(self) -> list[tuple[int, dict[str, Any]]]:
+        """The failed row of every planned run of a scenario without an exact solution,
+        with its plan position; the scenario is then complete (nothing is recorded)."""
+        rows = [(self.first + i, {**self.columns, **self.failed(i, self.error)[1]})
+                for i in range(len(self.jobs))]  # fmt: skip
+        self.recorded, self.finest = len(self.jobs), None
+        return rows
 
     def calls(self, token: str) -> list[tuple[float, Call[tuple[_ScenarioRuns, int]]]]:
         """Each planned run as a Dask call (tagged with this scenario and the run's index,
-        keyed by ``token`` and its plan position) and its estimated cost (`task_cost`)."""
+        keyed by ``token`` and its plan position) and its estimated cost (`task_cost`); none
+        without an exact solution."""
+        if self.sol is None:
+            return []
         calls = []
         for i, job in enumerate(self.jobs):
             key = f"stickslip-suite-{token}-{self.first + i}"
@@ -325,30 +357,47 @@ class _ScenarioRuns:
         self.waiting[index] = run
         while self.recorded in self.waiting:
             job, run = self.jobs[self.recorded], self.waiting.pop(self.recorded)
-            self._open().add(job, run)
+            with self._writing():
+                self._open().add(job, run)
             self.recorded += 1
 
     def draw(self) -> list[Figure]:
         """The scenario's figures, from its finest-dt runs in plan order (then let go)."""
         finest = [] if self.finest is None else [self.finest[k] for k in sorted(self.finest)]
         self.finest = None
+        assert self.sol is not None  # a scenario without a solution is never drawable
         return scenario_figures(self.spec, self.sol, finest)
 
     def close(self) -> None:
-        """Close the complete recording: it appears at its path."""
-        self._open()
-        self.stack.close()
+        """Close the complete recording: it appears at its path (none without an exact
+        solution)."""
+        if self.sol is None:
+            return
+        with self._writing():
+            self._open()
+            self.stack.close()
         self.recording = None
 
     def abandon(self, exc: BaseException) -> None:
         """Drop an unfinished recording (its temporary file is removed)."""
         self.stack.__exit__(type(exc), exc, exc.__traceback__)
 
+    def _writing(self) -> AbstractContextManager[None]:
+        """Writing the recording: rerun reports its file's errors (a full disk) as a
+        RuntimeError, which is then an `OutputError` naming the file."""
+        return writing(self.path, "recording", errors=(OSError, RuntimeError))
+
     def _open(self) -> Recording:
         if self.recording is None:
+            assert self.sol is not None  # a scenario without a solution records nothing
             reference = self.sol.sample(time_grid(self.spec))
+            check_free_to_record(self.path)
             recording = Recording(self.path, self.spec.name, reference, self.sol.events, self.jobs)
-            self.recording = self.stack.enter_context(recording)
+            try:
+                self.recording = self.stack.enter_context(recording)
+            except BaseException:  # it failed as it opened: no exit will remove its file
+                recording.tmp.unlink(missing_ok=True)
+                raise
         return self.recording
 
 
@@ -364,7 +413,12 @@ def _run_engines(
     each run to its scenario as it finishes; return the figures of each scenario."""
     figures = {sc.spec.name: sc.draw() for sc in scenarios if sc.drawable}
     for sc in scenarios:
-        if sc.complete:  # no run planned: the recording holds the reference alone
+        if sc.sol is None:  # failed: every run a failed row, nothing recorded or drawn
+            figures[sc.spec.name] = []
+            for position, row in sc.unsolved():
+                table.add(position, row)
+                progress.finished(row)
+        elif sc.complete:  # no run planned: the recording holds the reference alone
             sc.close()
     token = uuid.uuid4().hex[:12]  # keys unique on a scheduler that other suites share
     costed = [pair for sc in scenarios for pair in sc.calls(token)]
@@ -485,7 +539,9 @@ def run_task(
     return run, _row(sol, job, run)
 
 
-def _row(sol: Solution, job: EngineRun, run: Trajectory) -> dict[str, Any]:
+def _row(sol: Solution | None, job: EngineRun, run: Trajectory) -> dict[str, Any]:
+    """The row of ``run`` against ``sol`` (None: the scenario has no exact solution, and the
+    run is a failed one; its metrics are NaN)."""
     row: dict[str, Any] = {
         "engine": run.run.engine,
         "variant": job.variant,
@@ -499,7 +555,10 @@ def _row(sol: Solution, job: EngineRun, run: Trajectory) -> dict[str, Any]:
         "message": run.message,
     }
     try:
-        metrics = dict(summarize(run, sol.sample(run.t), sol.events))
+        if sol is None:
+            metrics = dict(summarize(run, Trajectory.failed(run.scenario, run.message), ()))
+        else:
+            metrics = dict(summarize(run, sol.sample(run.t), sol.events))
     except Exception as exc:  # a metric that breaks on one run must not end the suite
         metrics = {"status": "failed", "message": f"metrics: {type(exc).__name__}: {exc}"}
     status, message = metrics.pop("status"), metrics.pop("message")
