@@ -3,25 +3,25 @@
 `EngineRun` is the one description of an engine run that the suite, the atlas and the
 command line share, and `EngineRun.validate` the one check of it; `installed_engines` is
 the one check of a list of engine names, `expand` the one way a request ("these engines,
-these modes, these profiles, these steps") becomes runs, and `headline` picks what a
-person sees first of each engine. Every problem is an
-`InputError` whose ``field`` names the argument (``engines``, ``friction``, ``profile``,
-``dt``).
+these modes, these profiles, these steps") becomes runs, `no_repeats` the one refusal of
+a value given twice, and `headline` picks what a person sees first of each engine. Every
+problem is an `InputError` whose ``field`` names the argument (``engines``, ``friction``,
+``profile``, ``dt``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine, get
 from reference import RunInfo, Scenario, Trajectory
 
 from .files import InputError
 
-__all__ = ["EngineRun", "expand", "headline", "installed_engines", "seconds"]
+__all__ = ["EngineRun", "expand", "headline", "installed_engines", "no_repeats", "seconds"]
 
 
 @dataclass(frozen=True)
@@ -56,11 +56,6 @@ class EngineRun:
         return REGISTRY[self.variant]
 
     @property
-    def label(self) -> str:
-        """Short description, e.g. ``pymunk switch/tuned dt=1e-05``."""
-        return f"{self.variant} {self.friction}/{self.profile} dt={self.dt:g}"
-
-    @property
     def title(self) -> str:
         """The run's name for people, e.g. ``pymunk · switch · tuned · 1e-5 s``."""
         parts = (self.variant, self.friction, self.profile)
@@ -69,8 +64,15 @@ class EngineRun:
     @property
     def slug(self) -> str:
         """The run's name as a *source* of rows and recordings (beside ``"reference"``),
-        safe in file names, e.g. ``pymunk_switch_tuned_1e-05``; empty fields are left out."""
-        parts = (self.variant, self.friction, self.profile, f"{self.dt:g}")
+        safe in file names, e.g. ``pymunk_switch_tuned_1e-05``; empty fields are left out.
+
+        dt is written as the shortest text that reads back as the same float (`repr`), so
+        two runs that differ only in dt never share a name, however close their steps:
+
+        >>> EngineRun("pymunk", "switch", dt=1.0000001e-5).slug
+        'pymunk_switch_tuned_1.0000001e-05'
+        """
+        parts = (self.variant, self.friction, self.profile, repr(float(self.dt)))
         return "_".join(p for p in parts if p)
 
     def validate(self, scenario: Scenario) -> None:
@@ -209,8 +211,11 @@ def expand(
     ------
     InputError
         For a profile or friction mode that no engine has (``field`` ``"profile"`` or
-        ``"friction"``).
+        ``"friction"``), or a variant or step given twice (``"engines"``, ``"dt"``: each
+        run would be made twice).
     """
+    no_repeats(variants, "engines")
+    no_repeats(dts, "dt")
     _known(profiles, PROFILES, "profile")
     if not isinstance(frictions, str):
         _known(frictions, FRICTION_MODES, "friction")
@@ -230,6 +235,26 @@ def expand(
             for profile in (p for p in PROFILES if p in profiles):
                 runs.extend(EngineRun(variant, friction, profile, dt) for dt in dts)
     return runs, skipped
+
+
+def no_repeats(values: Iterable[Any], field: str) -> None:
+    """Refuse a value that ``values`` holds twice.
+
+    >>> no_repeats([1e-5, 3e-5, 1e-5], "dt")
+    Traceback (most recent call last):
+    ...
+    compare.files.InputError: dt lists 1e-05 twice
+
+    Raises
+    ------
+    InputError
+        Naming ``field`` and the first repeated value.
+    """
+    seen: set[Any] = set()
+    for value in values:
+        if value in seen:
+            raise InputError(f"{field} lists {value!r} twice", field=field)
+        seen.add(value)
 
 
 def _known(names: Sequence[str], valid: Sequence[str], field: str) -> None:

@@ -15,7 +15,9 @@ from compare.atlas.cells import (
     initial_state,
     reference_rows,
 )
-from compare.engine_runs import EngineRun
+from compare.engine_runs import EngineRun, expand
+from compare.files import InputError
+from compare.suite.recording import entity_root
 from reference import Scenario, solve
 from reference.cycles import SlidingCycle
 from reference.longterm import long_term
@@ -212,3 +214,23 @@ def test_region_3_slides_for_good_next_to_the_pole_of_g0():
     rows = pd.DataFrame(reference_rows(0.2, [(0, 0, Omega, 16.0)], periods=50))
     assert set(rows["reversals_per_period"]) == {6.0}  # the atlas's rows show it
     assert cell_verdicts(rows)["verdict"].item() == "contradicts"
+
+
+def test_runs_that_differ_only_in_dt_have_names_of_their_own():
+    """A source name (and a recording's entity) writes dt as the shortest text that reads
+    back as the same float: 1e-5 keeps its name, a step one part in 10^7 away gets its own
+    (``{dt:g}`` gave both ``1e-05``)."""
+    a = EngineRun("pymunk", "switch", dt=1e-5)
+    b = EngineRun("pymunk", "switch", dt=1.0000001e-5)
+    assert a.slug == "pymunk_switch_tuned_1e-05"
+    assert b.slug == "pymunk_switch_tuned_1.0000001e-05"
+    assert entity_root(a) != entity_root(b)
+
+
+def test_expand_refuses_a_repeated_step_or_variant():
+    """Each would make every one of its runs twice."""
+    with pytest.raises(InputError, match="dt lists 1e-05 twice") as info:
+        expand(["pymunk"], dts=[1e-5, 3e-5, 1e-5])
+    assert info.value.field == "dt"
+    with pytest.raises(InputError, match="engines lists 'pymunk' twice"):
+        expand(["pymunk", "pymunk"], dts=[1e-5])
