@@ -1,6 +1,7 @@
 """Files and input errors at the edges: TOML inputs read with clear errors, output
 directories checked before work starts (or, asked to, cleared of a previous run's
-outputs, and of nothing else), outputs written atomically.
+outputs, and of nothing else) and claimed by one run at a time, outputs written
+atomically.
 
 Every error a user can cause is an `InputError` (or its `OutputError`), with a one-line
 message; ``field`` names the argument it is about in the library's words (``"eta"``,
@@ -9,22 +10,31 @@ message; ``field`` names the argument it is about in the library's words (``"eta
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import glob
 import os
+import re
+import secrets
 import shutil
 import tempfile
+import threading
+import time
 import tomllib
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "LOCK_NAME",
     "MIN_FREE_TO_RECORD",
     "InputError",
     "OutputError",
     "atomic_write",
     "check_free_to_record",
+    "claim_output",
     "prepare_outputs",
     "read_toml",
     "remove_outputs",
@@ -189,9 +199,13 @@ def prepare_outputs(directory: Path, paths: Iterable[Path], *, force: bool = Fal
 
 def temporaries(path: Path) -> list[Path]:
     """The temporary files a write of ``path`` may leave beside it when interrupted:
-    `atomic_write`'s ``.NAME.tmp`` and a recording's ``.NAME.<hex>.partial``."""
+    `atomic_write`'s ``.NAME.<pid>-<hex>.tmp`` (``.NAME.tmp`` before writers had names of
+    their own) and a recording's ``.NAME.<hex>.partial``."""
+    mine = re.compile(rf"\.{re.escape(path.name)}\.\d+-[0-9a-f]+\.tmp")
+    written = [p for p in path.parent.glob(f".{glob.escape(path.name)}.*.tmp")
+               if mine.fullmatch(p.name)]  # fmt: skip
     partial = path.parent.glob(f".{glob.escape(path.name)}.*.partial")
-    return [path.with_name(f".{path.name}.tmp"), *sorted(partial)]
+    return [path.with_name(f".{path.name}.tmp"), *sorted(written), *sorted(partial)]
 
 
 def remove_outputs(paths: Iterable[Path], *, within: Path) -> None:
@@ -223,12 +237,128 @@ def atomic_write(path: Path, write: Callable[[Path], object]) -> Path:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``.
 
     The rename is atomic, so ``path`` always holds either the previous complete version
-    or the new one, even when the process is interrupted mid-write.
+    or the new one, even when the process is interrupted mid-write. The temporary file's
+    name is the writer's own (``.NAME.<pid>-<hex>.tmp``, found by `temporaries`): two
+    writers of one path never share one, and the last rename wins.
     """
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
     try:
         write(tmp)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+#: The lock file of an output directory claimed by a run (`claim_output`).
+LOCK_NAME = ".stickslip.lock"
+
+
+@dataclass
+class _Claim:
+    fd: int
+    thread: int
+    depth: int
+
+
+_claims: dict[Path, _Claim] = {}
+_claims_guard = threading.Lock()
+
+
+@contextmanager
+def claim_output(directory: Path) -> Iterator[Path]:
+    """Hold an exclusive claim on the output directory ``directory`` for a run's length.
+
+    The claim is an ``fcntl.flock`` on ``directory/.stickslip.lock`` (`LOCK_NAME`), which
+    holds the pid of the run; the directory is created if needed. It is released on any
+    exit, an exception's or a killed process's included (the kernel drops the lock with
+    the process), and the lock file is removed then. Claims of the same directory nest
+    in one thread (a command that holds the claim may call a runner that claims it too);
+    any other claim is refused at once.
+
+    Yields
+    ------
+    Path
+        The lock file.
+
+    Raises
+    ------
+    OutputError
+        ``"out D is in use by another stickslip run (pid N)"`` when another process or
+        thread holds the claim, or the directory cannot be created or written.
+    """
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise OutputError(f"the output directory {directory} is not writable ({reason})") from None
+    key, lock = directory.resolve(), directory / LOCK_NAME
+    with _claims_guard:
+        held = _claims.get(key)
+        if held is not None and held.thread != threading.get_ident():
+            raise OutputError(_in_use(directory, os.getpid()))
+        if held is None:
+            held = _claims[key] = _Claim(_lock(directory, lock), threading.get_ident(), 0)
+        held.depth += 1
+    try:
+        yield lock
+    finally:
+        with _claims_guard:
+            held.depth -= 1
+            if not held.depth:
+                del _claims[key]
+                lock.unlink(missing_ok=True)  # while still locked: see _lock
+                os.close(held.fd)
+
+
+def _lock(directory: Path, lock: Path) -> int:
+    """The open, flock-ed and pid-stamped lock file of ``directory`` (its descriptor).
+
+    A lock file is removed by the run that holds it as it releases it, so a file opened
+    here may be one that was just removed; the flock is kept only when the path still
+    names the locked file, else the claim is tried again on the new one.
+    """
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            reason = exc.strerror or type(exc).__name__
+            raise OutputError(
+                f"the output directory {directory} is not writable ({reason})"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            pid = _holder(fd)
+            os.close(fd)
+            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+                raise OutputError(
+                    f"cannot claim the output directory {directory} ({exc.strerror})"
+                ) from None
+            raise OutputError(_in_use(directory, pid)) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            return fd
+        os.close(fd)
+
+
+def _holder(fd: int) -> int | None:
+    """The pid in a lock file held by another run; it writes it just after locking, so an
+    empty file is read again for a moment."""
+    for _ in range(20):
+        text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+        if text.isdigit():
+            return int(text)
+        time.sleep(0.01)
+    return None
+
+
+def _in_use(directory: Path, pid: int | None) -> str:
+    who = "another stickslip run" + ("" if pid is None else f" (pid {pid})")
+    return f"out {directory} is in use by {who}"

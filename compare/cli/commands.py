@@ -13,6 +13,7 @@ import os
 import socket
 import subprocess
 import sys
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Annotated, Any, NoReturn
 
@@ -33,7 +34,7 @@ from ..cost import (
     sweep_runs,
 )
 from ..engine_runs import EngineRun, expand, installed_engines
-from ..files import InputError, prepare_outputs, remove_outputs
+from ..files import InputError, claim_output, prepare_outputs, remove_outputs
 from ..suite import figures, report
 from ..suite.recording import write_recording
 from ..suite.run import Outputs, horizon, plan, run_suite, time_grid
@@ -456,15 +457,21 @@ def solve_command(
         x0=x0, v0=v0,
     )  # fmt: skip
     spec = _one_scenario("reference", fields).scenarios[0]
-    png, rrd = (None, None) if out is None else _solve_outputs(out, force=force)
-    sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
-    print_events(spec, sol.events, max_events)
-    if png is not None and rrd is not None:
-        fig = figures.reference_figure(spec, sol)
-        png.write_bytes(base64.b64decode(fig.png))
-        grid = sol.sample(time_grid(spec))
-        write_recording(rrd, spec.name, grid, sol.events, [])
-        out_console.print(f"figure: {png}\nrecording: {rrd}")
+    with ExitStack() as claim:
+        if out is not None:  # one run at a time in --out, from its check to its last file
+            try:
+                claim.enter_context(claim_output(out))
+            except InputError as exc:
+                _fail_input(exc)
+        png, rrd = (None, None) if out is None else _solve_outputs(out, force=force)
+        sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
+        print_events(spec, sol.events, max_events)
+        if png is not None and rrd is not None:
+            fig = figures.reference_figure(spec, sol)
+            png.write_bytes(base64.b64decode(fig.png))
+            grid = sol.sample(time_grid(spec))
+            write_recording(rrd, spec.name, grid, sol.events, [])
+            out_console.print(f"figure: {png}\nrecording: {rrd}")
 
 
 def _solve_outputs(out: Path, *, force: bool) -> tuple[Path, Path]:
@@ -498,7 +505,7 @@ def _earlier_sweep(out: Path) -> list[Path]:
     per source of its rows."""
     cells = out / CELLS_DIR
     sources = {REFERENCE, *(d.name.removeprefix("source=") for d in cells.glob("source=*"))}
-    rows = [*cells.glob("source=*/*.parquet"), *cells.glob("source=*/.*.parquet.tmp")]
+    rows = [*cells.glob("source=*/*.parquet"), *cells.glob("source=*/.*.parquet.*.tmp")]
     named = [SPEC_NAME, "summary.json", "agreement.png", *(f"atlas-{s}.png" for s in sources)]
     return [*rows, *(out / name for name in sorted(named))]
 

@@ -46,7 +46,14 @@ from reference.maps import region
 
 from ..cluster import Call, as_finished, check_workers, dask_client
 from ..engine_runs import EngineRun, expand, installed_engines
-from ..files import InputError, atomic_write, check_free_to_record, prepare_outputs, writing
+from ..files import (
+    InputError,
+    atomic_write,
+    check_free_to_record,
+    claim_output,
+    prepare_outputs,
+    writing,
+)
 from ..metrics import summarize
 from . import report
 from .figures import Figure, scenario_figures
@@ -227,21 +234,22 @@ def run_suite(
     for spec, jobs in plans:
         for job in jobs:
             job.validate(spec.scenario)
-    outputs.prepare(force=force)  # after every check: bad input leaves earlier outputs
-    progress.start(sum(len(jobs) for _, jobs in plans))
-    scenarios: list[_ScenarioRuns] = []
-    first = 0  # the plan position of a scenario's first run
-    for spec, jobs in plans:
-        progress.running(f"{spec.name}: exact reference")
-        scenarios.append(_ScenarioRuns.solve(suite, spec, jobs, first, outputs))
-        first += len(jobs)
-    table = ResultsFile(outputs.results)
-    figures = _run_engines(scenarios, table, progress, scheduler=scheduler, workers=workers)
-    progress.running("report")
-    results = table.frame()
-    with writing(outputs.report, "report"):
-        report.write_report(outputs.report, suite, results, figures, tolerance=tolerance)
-    return SuiteRun(outputs, results, figures)
+    with claim_output(outputs.directory):  # one run at a time in the directory
+        outputs.prepare(force=force)  # after every check: bad input leaves earlier outputs
+        progress.start(sum(len(jobs) for _, jobs in plans))
+        scenarios: list[_ScenarioRuns] = []
+        first = 0  # the plan position of a scenario's first run
+        for spec, jobs in plans:
+            progress.running(f"{spec.name}: exact reference")
+            scenarios.append(_ScenarioRuns.solve(suite, spec, jobs, first, outputs))
+            first += len(jobs)
+        table = ResultsFile(outputs.results)
+        figures = _run_engines(scenarios, table, progress, scheduler=scheduler, workers=workers)
+        progress.running("report")
+        results = table.frame()
+        with writing(outputs.report, "report"):
+            report.write_report(outputs.report, suite, results, figures, tolerance=tolerance)
+        return SuiteRun(outputs, results, figures)
 
 
 def _check_tolerance(tolerance: float | None) -> None:
