@@ -40,6 +40,8 @@ def test_axis_parses_start_stop_count():
         ("0:3:4", "0 < START < STOP"),
         ("0.05:3:0", r"COUNT must be in \[1, 2000\], got 0"),
         ("0.05:inf:4", "bounds must be finite"),
+        ("1e-320:1e308:3", r"Omega must lie within \[1e-06, 1e\+06\], got 1e-320:1e\+308: beyond"),
+        ("0.5:2e6:3", r"must lie within \[1e-06, 1e\+06\]"),
     ],
 )
 def test_axis_rejects_bad_text(text, match):

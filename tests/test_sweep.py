@@ -10,6 +10,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -18,19 +20,21 @@ import pytest
 from matplotlib.image import imread
 
 from compare.atlas.cells import Axis, reference_rows
+from compare.atlas.figures import regime_figure
 from compare.atlas.sweep import (
     CELLS_DIR,
+    SPEC_NAME,
     Sweep,
-    Task,
-    dask_client,
     load_rows,
     run_sweep,
-    submit_tasks,
+    run_task,
+    task_failed_rows,
 )
 from compare.files import InputError, OutputError
 
 BIN = Path(sys.executable).parent
 SWEEP = Sweep(eta=0.2, omega=Axis("Omega", 0.3, 2.5, 6), alpha=Axis("alpha", 0.2, 6.0, 5))
+TINY = Sweep(eta=0.5, omega=Axis("Omega", 0.5, 1.5, 2), alpha=Axis("alpha", 0.5, 2, 2))
 #: Columns that hold measurements of the machine, not results.
 TIMING = ["wall_time"]
 
@@ -57,40 +61,66 @@ def test_local_cluster_sweep_stores_one_file_per_task(tmp_path):
     )
 
 
-@pytest.fixture
-def loopback_cluster(tmp_path):
-    """A real `dask scheduler` and two `dask worker` processes on 127.0.0.1."""
-    info = tmp_path / "scheduler.json"
-    common = ["--no-dashboard"]
-    procs = [
-        subprocess.Popen(
-            [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
-             "--scheduler-file", str(info), *common],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        )
-    ]  # fmt: skip
+@dataclass
+class Loopback:
+    """A real `dask scheduler` and ``dask worker`` processes on 127.0.0.1."""
+
+    address: str
+    scheduler: subprocess.Popen[bytes]
+    workers: list[subprocess.Popen[bytes]] = field(default_factory=list)
+
+    def add_workers(self, count: int) -> None:
+        """Start one ``dask worker`` process (a nanny) running ``count`` worker processes,
+        and wait until they have joined."""
+        from distributed import Client
+
+        with Client(self.address, timeout="30s") as client:
+            before = len(client.nthreads())
+            self.workers.append(
+                subprocess.Popen(
+                    [str(BIN / "dask"), "worker", self.address, "--nworkers", str(count),
+                     "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                )
+            )  # fmt: skip
+            client.wait_for_workers(before + count, timeout=60)
+
+    def stop(self) -> None:
+        for proc in [*reversed(self.workers), self.scheduler]:
+            if proc.poll() is None:
+                proc.terminate()
+        for proc in [*self.workers, self.scheduler]:
+            proc.wait(timeout=30)
+
+
+@contextlib.contextmanager
+def loopback(directory: Path, workers: int = 2, **env: str) -> Iterator[Loopback]:
+    """A `Loopback` cluster with ``workers`` worker processes (none: a scheduler alone);
+    ``env`` is added to the scheduler's environment (e.g. its Dask config)."""
+    info = directory / f"scheduler-{time.monotonic_ns()}.json"
+    scheduler = subprocess.Popen(
+        [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
+         "--scheduler-file", str(info), "--no-dashboard"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, **env},
+    )  # fmt: skip
+    cluster = Loopback("", scheduler)
     try:
         deadline = time.monotonic() + 60
         while not info.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
-        address = json.loads(info.read_text())["address"]
-        procs.append(
-            subprocess.Popen(
-                [str(BIN / "dask"), "worker", address, "--nworkers", "2", "--nthreads", "1",
-                 "--host", "127.0.0.1", *common],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            )
-        )  # fmt: skip
-        from distributed import Client
-
-        with Client(address, timeout="30s") as client:
-            client.wait_for_workers(2, timeout=60)
-        yield address
+        cluster.address = json.loads(info.read_text())["address"]
+        if workers:
+            cluster.add_workers(workers)
+        yield cluster
     finally:
-        for proc in reversed(procs):
-            proc.terminate()
-        for proc in procs:
-            proc.wait(timeout=30)
+        cluster.stop()
+
+
+@pytest.fixture
+def loopback_cluster(tmp_path):
+    """A real `dask scheduler` and two `dask worker` processes on 127.0.0.1: its address."""
+    with loopback(tmp_path) as cluster:
+        yield cluster.address
 
 
 def test_sweep_on_an_existing_scheduler(tmp_path, loopback_cluster):
@@ -99,10 +129,15 @@ def test_sweep_on_an_existing_scheduler(tmp_path, loopback_cluster):
     pd.testing.assert_frame_equal(_comparable(rows), _expected(SWEEP), check_dtype=False)
 
 
-def test_unreachable_scheduler_is_input_error(tmp_path):
+def test_unreachable_scheduler_is_input_error_and_a_retry_starts_afresh(tmp_path):
+    """An unreachable scheduler leaves no sweep.json behind (it is written once the cluster
+    is reached), so the same sweep can be run again at once -- before, the retry was
+    refused: "already holds a sweep"."""
     with pytest.raises(InputError, match="cannot connect to the scheduler") as info:
-        run_sweep(SWEEP, tmp_path, scheduler="tcp://127.0.0.1:9")
+        run_sweep(TINY, tmp_path, scheduler="tcp://127.0.0.1:9")
     assert info.value.field == "scheduler"  # the CLI names its flag from it
+    assert not (tmp_path / SPEC_NAME).exists()
+    assert len(run_sweep(TINY, tmp_path, workers=1)) == len(_expected(TINY))
 
 
 def _cli(*args: str) -> list[str]:
@@ -189,23 +224,27 @@ def test_ctrl_c_stops_the_sweep_and_says_how_to_resume(tmp_path):
     assert list(engine_dir.glob("*.parquet"))
 
 
-def test_a_task_that_raises_becomes_failed_rows():
-    """A cell the worker cannot even build (alpha < 0 fails Scenario's validation before
-    any state runs) comes back as rows with regime "failed" and the error; the other
-    task's rows are computed as usual."""
-    good = Task("reference", "good", [(0, 0, 0.8, 1.2)])
-    bad = Task("reference", "bad", [(0, 1, 0.8, -1.0)])
-    sweep = Sweep(eta=0.5, omega=Axis("Omega", 0.8, 1.0, 1), alpha=Axis("alpha", 1.2, 2, 1))
-    with dask_client(None, 1) as client:
-        results = dict((t.name, rows) for t, rows in submit_tasks(client, [good, bad], sweep))
-    assert {r["regime"] for r in results["bad"]} == {"failed"}
-    assert len(results["bad"]) == len(sweep.states)
-    assert all("alpha" in r["error"] for r in results["bad"])
-    assert results["good"][0]["regime"] == "stick"
+def test_a_failed_task_has_the_rows_of_the_states_that_exist():
+    """A task that failed on the cluster (its worker died under it) has one failed row per
+    initial state that exists in its cells -- the rows it would have had, x0 and v0
+    included -- not one per state asked for (the sliding cycle exists only above g0:
+    before, a failed strip had rows for cycles that do not exist, 516 rows for 510)."""
+    sweep = Sweep(eta=0.85, omega=Axis("Omega", 0.3, 0.6, 2), alpha=Axis("alpha", 0.1, 20, 3))
+    for task in sweep.tasks():
+        computed = run_task(task, sweep)
+        failed = task_failed_rows(task, sweep, "KilledWorker: the engine took it down")
+        columns = ["source", "i_omega", "i_alpha", "Omega", "alpha", "region", "state", "x0"]
+        assert [[r[c] for c in columns] for r in failed] == [
+            [r[c] for c in columns] for r in computed
+        ]
+        assert {(r["regime"], r["error"]) for r in failed} == {
+            ("failed", "KilledWorker: the engine took it down")
+        }
+        assert len(failed) < len(task.cells) * len(sweep.states)  # cycles missing below g0
 
 
 def test_output_holding_a_sweep_needs_resume(tmp_path):
-    tiny = Sweep(eta=0.5, omega=Axis("Omega", 0.5, 1.5, 2), alpha=Axis("alpha", 0.5, 2, 2))
+    tiny = TINY
     run_sweep(tiny, tmp_path, workers=1)
     with pytest.raises(OutputError, match="already holds a sweep; resume it") as info:
         run_sweep(tiny, tmp_path, workers=1)
@@ -232,17 +271,48 @@ def test_output_holding_a_sweep_needs_resume(tmp_path):
         (("--alpha", "1:inf:2"), "--alpha bounds must be finite"),
         (("--workers", "0"), "--workers must be an integer >= 1, got 0"),
         (("--periods", "0"), "--periods must be in [1, 100000], got 0"),
+        # a value given twice is refused, naming the flag and the value
+        (("--engines", "pymunk,pymunk"), "--engines lists 'pymunk' twice"),
+        (("--engines", "pymunk", "--dt", "1e-5", "--dt", "1e-5"), "--dt lists 1e-05 twice"),
+        (("--states", "rest,still,rest"), "--states lists 'rest' twice"),
+        (
+            ("--engines", "pymunk", "--friction", "switch", "--friction", "switch"),
+            "--friction lists 'switch' twice",
+        ),
+        (
+            ("--engines", "pymunk", "--profile", "tuned", "--profile", "tuned"),
+            "--profile lists 'tuned' twice",
+        ),
+        # where float64 stops resolving the grid (the figure crashed on 1e-320:1e308)
+        (("--omega", "1e-320:1e308:3"), "--omega must lie within [1e-06, 1e+06], got"),
+        (("--alpha", "1:1e9:2"), "--alpha must lie within [0, 1e+08], got 1.0:1000000000.0"),
+        # the issue's sweep: the sliding cycle exists nowhere below alpha = 0.2
+        (
+            (
+                "--eta",
+                "0.85",
+                "--omega",
+                "0.3:0.6:2",
+                "--alpha",
+                "0.1:0.2:2",
+                "--states",
+                "cycle",
+                "--periods",
+                "5",
+            ),
+            "--states ['cycle'] exist in no cell of this grid",
+        ),
     ],
 )
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
     base = {"--eta": "0.5", "--omega": "0.5:1:2", "--alpha": "1:2:2"}
-    pairs = dict(zip(args[::2], args[1::2], strict=True))
-    argv = [x for k, v in (base | pairs).items() for x in (k, v)]
+    argv = [x for k, v in base.items() if k not in args for x in (k, v)] + list(args)
     done = subprocess.run(_cli(*argv, "--out", str(tmp_path / "o")), capture_output=True,
                           text=True)  # fmt: skip
     assert done.returncode == 2
-    assert done.stderr.count("\n") == 1 and message in done.stderr
+    assert done.stderr.count("\n") == 1 and message in done.stderr, done.stderr
     assert "Traceback" not in done.stderr
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_reference_sweep_writes_the_atlas(tmp_path):
@@ -262,3 +332,108 @@ def test_cli_reference_sweep_writes_the_atlas(tmp_path):
     )
     assert imread(out / "atlas-reference.png").ndim == 3
     assert "regime atlas" in done.stdout
+
+
+def test_tasks_without_rows_are_stored_and_resumed(tmp_path):
+    """Only the sliding cycle: a strip and three engine cells below g0 have no rows. Each
+    is stored as a file without rows (before: ``KeyError: "['source'] not found in
+    axis"``, and --resume crashed the same way), the atlas is written, and --resume
+    finds nothing left to do."""
+    out = tmp_path / "cycles"
+    args = ("--eta", "0.85", "--omega", "0.3:0.6:2", "--alpha", "0.1:4:2", "--states",
+            "cycle", "--periods", "5", "--engines", "pymunk", "--workers", "1")  # fmt: skip
+    done = subprocess.run(_cli(*args, "--out", str(out)), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    files = {p.parent.name + "/" + p.stem: p for p in (out / CELLS_DIR).glob("*/*.parquet")}
+    assert len(files) == 2 + 4
+    empty = {k for k, p in files.items() if pd.read_parquet(p).empty}
+    engine = "source=pymunk_switch_tuned_1e-05"
+    assert empty == {"source=reference/omega-0000", f"{engine}/cell-0000-0000",
+                     f"{engine}/cell-0000-0001", f"{engine}/cell-0001-0000"}  # fmt: skip
+    rows = load_rows(out)
+    assert list(rows[["source", "i_omega", "i_alpha", "state"]].itertuples(index=False)) == [
+        ("pymunk_switch_tuned_1e-05", 1, 1, "cycle"), ("reference", 1, 1, "cycle")
+    ]  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())["sources"]
+    assert summary["reference"]["cells"] == 1
+    assert imread(out / "atlas-reference.png").ndim == 3
+    mtimes = {p: p.stat().st_mtime_ns for p in files.values()}
+    again = subprocess.run(_cli(*args, "--out", str(out), "--resume"), capture_output=True,
+                           text=True)  # fmt: skip
+    assert again.returncode == 0, again.stderr
+    assert {p: p.stat().st_mtime_ns for p in files.values()} == mtimes
+
+
+def test_close_steps_are_two_sources(tmp_path):
+    """Two dts that print alike at six digits ({dt:g}) are two sources: the source name
+    writes dt as the shortest text that reads back as the same float (before, both runs
+    were stored under pymunk_switch_tuned_1e-05, one over the other)."""
+    out = tmp_path / "steps"
+    args = ("--eta", "0.5", "--omega", "1.5:2:1", "--alpha", "2:3:1", "--states", "rest",
+            "--periods", "2", "--engines", "pymunk", "--dt", "1e-5", "--dt", "1.0000001e-5",
+            "--workers", "1")  # fmt: skip
+    done = subprocess.run(_cli(*args, "--out", str(out)), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rows = load_rows(out)
+    engines = rows[rows["source"] != "reference"]
+    assert dict(zip(engines["source"], engines["dt"], strict=True)) == {
+        "pymunk_switch_tuned_1e-05": 1e-5,
+        "pymunk_switch_tuned_1.0000001e-05": 1.0000001e-5,
+    }
+
+
+def test_resume_needs_the_sweeps_definition(tmp_path):
+    """--resume without sweep.json is refused in one line saying what to do, whether the
+    directory holds rows (they could be of any sweep: before, a resume at eta 0.8 adopted
+    rows of eta 0.85 and summarised them as 0.8) or nothing (it is not even created)."""
+    out = tmp_path / "atlas"
+    run_sweep(TINY, out, workers=1)
+    (out / SPEC_NAME).unlink()
+    argv = ("--eta", "0.8", "--omega", "0.5:1.5:2", "--alpha", "0.5:2:2", "--resume")
+    done = subprocess.run(_cli(*argv, "--out", str(out)), capture_output=True, text=True)
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1
+    assert f"--resume needs {out / SPEC_NAME}" in done.stderr
+    assert "replace its rows with --force" in done.stderr
+    assert not (out / "summary.json").exists()
+    nothing = tmp_path / "nothing"
+    done = subprocess.run(_cli(*argv, "--out", str(nothing)), capture_output=True, text=True)
+    assert done.returncode == 2 and "start the sweep without --resume" in done.stderr
+    assert not nothing.exists()
+
+
+def test_resume_recomputes_an_unreadable_task_file(tmp_path):
+    """A truncated task file: reading the rows says to resume, and --resume says in one
+    line that it recomputes it, and does (before: never recomputed, the file exists)."""
+    out = tmp_path / "atlas"
+    run_sweep(TINY, out, workers=1)
+    broken = out / CELLS_DIR / "source=reference" / "omega-0001.parquet"
+    broken.write_bytes(broken.read_bytes()[:100])
+    kept = out / CELLS_DIR / "source=reference" / "omega-0000.parquet"
+    mtime = kept.stat().st_mtime_ns
+    with pytest.raises(OutputError, match="resume the sweep to recompute"):
+        load_rows(out)
+    argv = ("--eta", "0.5", "--omega", "0.5:1.5:2", "--alpha", "0.5:2:2", "--workers", "1")
+    done = subprocess.run(_cli(*argv, "--out", str(out), "--resume"), capture_output=True,
+                          text=True)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    notes = [line for line in done.stderr.splitlines() if "unreadable" in line]
+    assert len(notes) == 1 and notes[0].startswith("note: 1 unreadable task file in ")
+    assert "omega-0001.parquet" in notes[0] and notes[0].endswith("; recomputing")
+    pd.testing.assert_frame_equal(_comparable(load_rows(out)), _expected(TINY), check_dtype=False)
+    assert kept.stat().st_mtime_ns == mtime
+
+
+@pytest.mark.parametrize("log", [False, True])
+def test_the_regime_figure_draws_at_the_grid_bounds(tmp_path, log):
+    """The widest grids the axes accept draw (a linear one puts cells at negative Omega
+    edges, a log one spans twelve decades)."""
+    omega = Axis("Omega", 1e-6, 1e6, 3, log=log)
+    alpha = Axis("alpha", 1e-3, 1e8, 3, log=log)
+    cells = pd.DataFrame(
+        [{"i_omega": i, "i_alpha": j, "Omega": o, "alpha": a, "reached": "stick",
+          "verdict": "agrees"}
+         for i, o in enumerate(omega.values()) for j, a in enumerate(alpha.values())]
+    )  # fmt: skip
+    path = regime_figure(cells, 0.85, omega, alpha, "bounds", tmp_path / "atlas.png")
+    assert imread(path).ndim == 3

@@ -33,13 +33,17 @@ from ..events import segment
 from ..files import InputError
 
 __all__ = [
+    "AXIS_BOUNDS",
     "ENGINE_TOL",
     "INITIAL_STATES",
     "LABELS",
+    "ROW_COLUMNS",
     "SETTLED",
     "Axis",
+    "cell_states",
     "engine_long_term",
     "engine_rows",
+    "failed_rows",
     "initial_state",
     "reference_rows",
     "result_columns",
@@ -64,6 +68,48 @@ SETTLED = ("stick", "slide", "stick-slip")
 ENGINE_TOL = 1e-3
 #: Grid axes are at most this long (a 10^6-cell grid is a typo, not a study).
 MAX_AXIS = 2000
+#: The range of each axis where its numbers keep a meaning in float64 (16 digits), and why.
+AXIS_BOUNDS: dict[str, tuple[float, float, str]] = {
+    "Omega": (
+        1e-6,
+        1e6,
+        "beyond it the surface and natural (2 pi / omega) periods differ by over 10^6, "
+        "more than float64 (16 digits) resolves of both motions in one run of up to "
+        "100000 periods",
+    ),
+    "alpha": (
+        0.0,
+        1e8,
+        "above it the exact classifier's section tolerance, 1e-9 (1 + alpha), exceeds "
+        "0.1 x_s, the scale of friction itself, and any motion would repeat",
+    ),
+}
+#: The columns of an atlas row and their types (a task's rows are stored with them, so
+#: every file of a sweep has one schema, a task with no rows included).
+ROW_COLUMNS: dict[str, type] = {
+    "source": str,
+    "i_omega": int,
+    "i_alpha": int,
+    "Omega": float,
+    "alpha": float,
+    "eta": float,
+    "region": int,
+    "state": str,
+    "x0": float,
+    "v0": float,
+    "variant": str,
+    "friction": str,
+    "profile": str,
+    "dt": float,
+    "regime": str,
+    "period_multiple": int,
+    "settled_after": int,
+    "stick_fraction": float,
+    "reversals_per_period": float,
+    "settled_by": str,
+    "error": str,
+    "wall_time": float,
+}
 
 
 @dataclass(frozen=True)
@@ -99,7 +145,8 @@ class Axis:
         return axis
 
     def validate(self) -> None:
-        """Check the axis: finite positive bounds, start < stop, 1 <= count <= MAX_AXIS.
+        """Check the axis: finite positive bounds, start < stop, 1 <= count <= MAX_AXIS,
+        and for Omega and alpha the range of `AXIS_BOUNDS`.
 
         Raises
         ------
@@ -111,6 +158,11 @@ class Axis:
             raise InputError(f"{name} bounds must be finite, got {bounds}", field=name)
         if not 0 < self.start < self.stop:
             raise InputError(f"{name} must satisfy 0 < START < STOP, got {bounds}", field=name)
+        low, high, why = AXIS_BOUNDS.get(name, (0.0, math.inf, ""))
+        if self.start < low or self.stop > high:
+            raise InputError(
+                f"{name} must lie within [{low:g}, {high:g}], got {bounds}: {why}", field=name
+            )
         if not 1 <= self.count <= MAX_AXIS:
             raise InputError(
                 f"{name} COUNT must be in [1, {MAX_AXIS}], got {self.count}", field=name
@@ -150,6 +202,15 @@ def initial_state(scenario: Scenario, name: str) -> tuple[float | None, float | 
     )
 
 
+def cell_states(
+    scenario: Scenario, states: tuple[str, ...]
+) -> list[tuple[str, tuple[float | None, float | None]]]:
+    """The initial states of ``states`` that exist for ``scenario``, with their (x0, v0)
+    (`initial_state`): every one but the sliding cycle where it does not exist."""
+    found = ((state, initial_state(scenario, state)) for state in states)
+    return [(state, x0v0) for state, x0v0 in found if x0v0 is not None]
+
+
 #: What classifies one initial state (x0, v0): its long-term response, or None and why not.
 Classifier = Callable[[float | None, float | None], tuple[LongTerm | None, str]]
 
@@ -171,10 +232,7 @@ def _state_rows(
     head = {"source": source, "i_omega": i_omega, "i_alpha": i_alpha, "Omega": omega,
             "alpha": alpha, "eta": eta, "region": code}  # fmt: skip
     rows = []
-    for state in states:
-        x0v0 = initial_state(scenario, state)
-        if x0v0 is None:
-            continue
+    for state, x0v0 in cell_states(scenario, states):
         x, v = scenario.initial_state(*x0v0)
         start = time.perf_counter()
         try:
@@ -248,6 +306,34 @@ def reference_rows(
     for cell in cells:
         rows += _state_rows(REFERENCE, cell, eta, states, REFERENCE_CONFIG, classify)
     return rows
+
+
+def failed_rows(
+    source: str,
+    config: dict[str, Any],
+    eta: float,
+    cell: tuple[int, int, float, float],
+    states: tuple[str, ...],
+    error: str,
+) -> list[dict[str, Any]]:
+    """The rows of a cell whose computation failed as a whole (its task raised, or its
+    worker died under it): the rows `reference_rows` or `engine_rows` would have made --
+    one per initial state that exists in the cell, with its x0 and v0 -- with regime
+    ``"failed"``, ``error``, and no wall time (NaN).
+
+    ``config`` is the engine-run columns (`REFERENCE_CONFIG`, or an `EngineRun`'s).
+
+    >>> rows = failed_rows("reference", REFERENCE_CONFIG, 0.85, (0, 0, 0.3, 0.1),
+    ...                    tuple(INITIAL_STATES), "KilledWorker: ...")
+    >>> [r["state"] for r in rows]  # no sliding cycle at alpha = 0.1 < g0
+    ['rest', 'still', 'stretched', 'compressed']
+    """
+
+    def classify(scenario: Scenario) -> Classifier:
+        return lambda x0, v0: (None, error)
+
+    rows = _state_rows(source, cell, eta, states, config, classify)
+    return [row | {"wall_time": math.nan} for row in rows]
 
 
 def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:

@@ -9,17 +9,27 @@ dataset,
 
     OUT/cells/source=<source>/<task>.parquet
 
-atomically (a temporary file renamed), so a sweep that is killed loses only the tasks in
-flight and ``resume=True`` recomputes nothing that is on disk. ``OUT/sweep.json`` holds the
-sweep's definition; a resumed sweep must match it. A task that raises on the cluster (a
-worker lost, an engine that takes the process down) becomes rows with regime ``"failed"``
-and the error, and the sweep goes on.
+atomically (a temporary file renamed; a task with no rows is a file with none), so a sweep
+that is killed loses only the tasks in flight and ``resume=True`` recomputes nothing that
+is on disk but a file that cannot be read. ``OUT/sweep.json`` holds the sweep's definition,
+written once the cluster is reached; a resumed sweep must match it. One run at a time
+holds ``OUT`` (`compare.files.claim_output`). Tasks are submitted a bounded window at a
+time (`compare.cluster.as_finished`), under Dask keys of their own run.
+
+A task that fails on the cluster (it raises, or an engine takes its worker process down)
+becomes rows with regime ``"failed"`` and the error, one per initial state of its cells,
+and the sweep goes on. A cluster that stops running the tasks -- a lost scheduler or
+connection -- is an interruption (`compare.cluster.ClusterInterrupted`): the tasks in
+flight are not written, and ``resume=True`` computes them.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+import os
+import uuid
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -30,26 +40,30 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from reference import REFERENCE, Scenario
-from reference.maps import region
+from reference.cycles import SlidingCycle
+from reference.maps import g0
 
 from ..cluster import Call, as_finished, check_workers, dask_client
-from ..engine_runs import EngineRun
-from ..files import InputError, OutputError, atomic_write, prepare_outputs
+from ..engine_runs import EngineRun, no_repeats
+from ..files import InputError, OutputError, atomic_write, claim_output, prepare_outputs
 from .cells import (
     INITIAL_STATES,
     REFERENCE_CONFIG,
+    ROW_COLUMNS,
     Axis,
     engine_rows,
+    failed_rows,
     reference_rows,
-    result_columns,
 )
 
 __all__ = [
     "CELLS_DIR",
+    "ROW_SCHEMA",
     "SPEC_NAME",
     "Sweep",
     "SweepProgress",
     "Task",
+    "check_resumable",
     "dask_client",
     "load_rows",
     "run_sweep",
@@ -58,6 +72,11 @@ __all__ = [
 
 SPEC_NAME = "sweep.json"
 CELLS_DIR = "cells"
+#: The schema of a task's file: every row column but ``source``, the partition.
+ROW_SCHEMA = pa.schema(
+    [(name, {int: pa.int64(), float: pa.float64(), str: pa.string()}[kind])
+     for name, kind in ROW_COLUMNS.items() if name != "source"]
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -92,10 +111,19 @@ class Sweep:
             raise InputError(
                 f"periods must be in [1, 100000], got {self.periods!r}", field="periods"
             )
+        no_repeats([run.slug for run in self.engines], "engines")
         unknown = [s for s in self.states if s not in INITIAL_STATES]
         if unknown or not self.states:
             raise InputError(
                 f"states must name some of {list(INITIAL_STATES)}, got {list(self.states)}",
+                field="states",
+            )
+        no_repeats(self.states, "states")
+        if not self._has_rows():
+            raise InputError(
+                f"states {list(self.states)} exist in no cell of this grid: the sliding cycle "
+                "(eqs. 18-21) needs alpha >= g0(Omega, eta) (eq. 22); add another state or "
+                "larger alpha",
                 field="states",
             )
         if not 1 <= self.max_multiple <= 64:
@@ -103,30 +131,42 @@ class Sweep:
                 f"max_multiple must be in [1, 64], got {self.max_multiple!r}", field="max_multiple"
             )
 
-    def cells(self) -> list[tuple[int, int, float, float]]:
-        """Every cell as (i_omega, i_alpha, Omega, alpha)."""
-        om, al = self.omega.values(), self.alpha.values()
-        return [(i, j, float(o), float(a)) for i, o in enumerate(om) for j, a in enumerate(al)]
-
-    def tasks(self) -> list[Task]:
-        """The tasks: the reference in strips of one Omega value (a 200-cell strip is ~0.05 s
-        of work, so the scheduler's ~1 ms a task is negligible), then the engine cells,
-        slowest (low Omega: long surface periods) first."""
+    def _has_rows(self) -> bool:
+        """Whether some cell has one of the states: every state exists everywhere but the
+        sliding cycle, which needs alpha >= g0 (eq. 22) and eqs. 20-21."""
+        if any(state != "cycle" for state in self.states):
+            return True
         al = self.alpha.values()
-        tasks = [
-            Task(
-                REFERENCE,
-                f"omega-{i:04d}",
-                [(i, j, float(o), float(a)) for j, a in enumerate(al)],
-            )
-            for i, o in enumerate(self.omega.values())
-        ]
-        tasks += [
-            Task(run.slug, f"cell-{i:04d}-{j:04d}", [(i, j, o, a)], run)
-            for i, j, o, a in self.cells()
-            for run in self.engines
-        ]
-        return tasks
+        for omega in self.omega.values():
+            for alpha in al[al >= g0(Omega=omega, eta=self.eta)]:
+                cell = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=self.eta)
+                if SlidingCycle.of(cell).exists:
+                    return True
+        return False
+
+    def cells(self) -> Iterator[tuple[int, int, float, float]]:
+        """Every cell as (i_omega, i_alpha, Omega, alpha), Omega by Omega."""
+        al = self.alpha.values()
+        for i, o in enumerate(self.omega.values()):
+            for j, a in enumerate(al):
+                yield i, j, float(o), float(a)
+
+    def tasks(self) -> Iterator[Task]:
+        """The tasks, one at a time (a grid's may be millions): the reference in strips of
+        one Omega value (a 200-cell strip is ~0.05 s of work, so the scheduler's ~1 ms a
+        task is negligible), then the engine cells, slowest (low Omega: long surface
+        periods) first."""
+        al = self.alpha.values()
+        for i, o in enumerate(self.omega.values()):
+            strip = [(i, j, float(o), float(a)) for j, a in enumerate(al)]
+            yield Task(REFERENCE, f"omega-{i:04d}", strip)
+        for i, j, o, a in self.cells():
+            for run in self.engines:
+                yield Task(run.slug, f"cell-{i:04d}-{j:04d}", [(i, j, o, a)], run)
+
+    def task_count(self) -> int:
+        """How many tasks `tasks` yields."""
+        return self.omega.count * (1 + self.alpha.count * len(self.engines))
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready description (the content of ``sweep.json``)."""
@@ -149,10 +189,10 @@ class Task:
         """Where the task's rows are stored."""
         return out / CELLS_DIR / f"source={self.source}" / f"{self.name}.parquet"
 
-    @property
-    def key(self) -> str:
-        """The Dask key (unique in a sweep)."""
-        return f"stickslip-{self.source}-{self.name}"
+    def key(self, token: str) -> str:
+        """The Dask key in the run ``token``: unique on a scheduler that other sweeps, or
+        other runs of this one, share (the same key would be taken for the same task)."""
+        return f"stickslip-{token}-{self.source}-{self.name}"
 
 
 def run_task(task: Task, sweep: Sweep) -> list[dict[str, Any]]:
@@ -178,27 +218,14 @@ def run_task(task: Task, sweep: Sweep) -> list[dict[str, Any]]:
     return rows
 
 
-def failed_rows(task: Task, sweep: Sweep, error: str) -> list[dict[str, Any]]:
-    """Rows for a task that raised on the cluster: one per cell and state, regime
-    ``"failed"`` with the error (initial states are not computed: they are NaN)."""
+def task_failed_rows(task: Task, sweep: Sweep, error: str) -> list[dict[str, Any]]:
+    """The rows of a task that failed on the cluster: its cells' `failed_rows`, one per
+    initial state that exists in each cell."""
     config = REFERENCE_CONFIG if task.engine is None else asdict(task.engine)
     return [
-        {
-            "source": task.source,
-            "i_omega": i,
-            "i_alpha": j,
-            "Omega": o,
-            "alpha": a,
-            "eta": sweep.eta,
-            "region": int(region(alpha=a, Omega=o, eta=sweep.eta)),
-            "state": state,
-            "x0": np.nan,
-            "v0": np.nan,
-            **config,
-            **result_columns(None, error, np.nan),
-        }
-        for i, j, o, a in task.cells
-        for state in sweep.states
+        row
+        for cell in task.cells
+        for row in failed_rows(task.source, config, sweep.eta, cell, sweep.states, error)
     ]
 
 
@@ -220,18 +247,22 @@ class _Silent:
         pass
 
 
-def prepare(sweep: Sweep, out: Path, *, resume: bool) -> None:
-    """Create ``out`` and write or check ``sweep.json``.
+def prepare(sweep: Sweep, out: Path, *, resume: bool) -> bool:
+    """Check ``out`` for ``sweep``: create it for a new sweep, or check the stored
+    ``sweep.json`` of one to resume. Whether the sweep is new (its ``sweep.json`` is
+    still to be written: `run_sweep` writes it once the cluster is reached, so that a
+    sweep that never started leaves nothing in the way of a retry).
 
     Raises
     ------
     OutputError
         ``out`` is not writable, or already holds a sweep and ``resume`` is False.
     InputError
-        ``resume`` is True and ``out`` holds a different sweep.
+        ``resume`` is True and ``out`` holds no sweep, or a different one.
     """
     spec_path = out / SPEC_NAME
-    if resume and spec_path.exists():
+    if resume:
+        check_resumable(out)
         try:
             stored = json.loads(spec_path.read_text())
         except (OSError, ValueError) as exc:
@@ -246,14 +277,37 @@ def prepare(sweep: Sweep, out: Path, *, resume: bool) -> None:
                 "give the same arguments, or choose another output directory",
                 field="resume",
             )
-        return
-    if not resume and (spec_path.exists() or (out / CELLS_DIR).exists()):
+        return False
+    if spec_path.exists() or (out / CELLS_DIR).exists():
         raise OutputError(
             f"{out} already holds a sweep; resume it, or choose another output directory",
             field="resume",
         )
     prepare_outputs(out, ())
-    atomic_write(spec_path, lambda tmp: tmp.write_text(json.dumps(sweep.to_json(), indent=2)))
+    return True
+
+
+def check_resumable(out: Path) -> None:
+    """Refuse to resume a directory without ``sweep.json``: its rows, if any, could be of
+    any sweep.
+
+    Raises
+    ------
+    InputError
+        ``field = "resume"``.
+    """
+    if (out / SPEC_NAME).is_file():
+        return
+    there = (
+        "replace its rows with --force"
+        if (out / CELLS_DIR).exists()
+        else "start the sweep without --resume"
+    )
+    raise InputError(
+        f"resume needs {out / SPEC_NAME}, the definition of the sweep to continue, and "
+        f"there is none; {there}",
+        field="resume",
+    )
 
 
 def _canonical(data: dict[str, Any]) -> dict[str, Any]:
@@ -263,19 +317,72 @@ def _canonical(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Write one task's rows atomically (the ``source`` is the partition, not a column)."""
+    """Write one task's rows atomically with `ROW_SCHEMA` (the ``source`` is the
+    partition, not a column); a task without rows is a file without rows."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    frame = pd.DataFrame(rows).drop(columns=["source"])
-    table = pa.Table.from_pandas(frame, preserve_index=False)
+    table = pa.Table.from_pylist(rows, schema=ROW_SCHEMA)
     atomic_write(path, lambda tmp: pq.write_table(table, tmp))
 
 
+def _stored(out: Path) -> Iterator[Path]:
+    """The task files in ``out``, one at a time (a directory may hold millions)."""
+    cells = out / CELLS_DIR
+    if not cells.is_dir():
+        return
+    with os.scandir(cells) as sources:
+        for source in sources:
+            if not (source.is_dir() and source.name.startswith("source=")):
+                continue
+            with os.scandir(source.path) as files:
+                for file in files:
+                    if file.name.endswith(".parquet") and not file.name.startswith("."):
+                        yield Path(file.path)
+
+
+def _drop_unreadable(out: Path, note: Callable[[str], None]) -> int:
+    """Check every stored task file of ``out``; remove those that cannot be read as a
+    task's rows (truncated, damaged) so that they are computed again, and say so in one
+    line. The number of readable ones."""
+    good, bad, example = 0, 0, ""
+    for path in _stored(out):
+        try:
+            readable = pq.read_schema(path).names == ROW_SCHEMA.names
+            why = "not a table of atlas rows"
+        except (OSError, pa.ArrowException) as exc:
+            readable, why = False, str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if readable:
+            good += 1
+            continue
+        bad += 1
+        example = example or f"{path.relative_to(out)}: {why}"
+        path.unlink()
+    if bad:
+        files = "file" if bad == 1 else "files"
+        note(f"{bad} unreadable task {files} in {out / CELLS_DIR} ({example}); recomputing")
+    return good
+
+
 def load_rows(out: Path) -> pd.DataFrame:
-    """Every row of the sweep stored in ``out``, sorted by source, cell and state."""
+    """Every row of the sweep stored in ``out``, sorted by source, cell and state.
+
+    Raises
+    ------
+    InputError
+        ``out`` holds no rows.
+    OutputError
+        A task file cannot be read (``resume`` recomputes it).
+    """
     cells = out / CELLS_DIR
     if not cells.is_dir():
         raise InputError(f"{out} holds no atlas rows (no {CELLS_DIR}/ directory)")
-    frame = pd.read_parquet(cells)
+    try:
+        frame = pd.read_parquet(cells)
+    except (OSError, pa.ArrowException) as exc:
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise OutputError(
+            f"cannot read the atlas rows in {cells} ({why}); resume the sweep to recompute "
+            "the task files that cannot be read"
+        ) from None
     frame["source"] = frame["source"].astype(str)
     order = {s: k for k, s in enumerate(INITIAL_STATES)}
     frame["_state"] = frame["state"].map(order)
@@ -291,8 +398,11 @@ def run_sweep(
     resume: bool = False,
     workers: int | None = None,
     progress: SweepProgress | None = None,
+    note: Callable[[str], None] | None = None,
 ) -> pd.DataFrame:
     """Run ``sweep`` on Dask, storing each task's rows as it finishes; return every row.
+
+    ``out`` is claimed for the length of the run (`compare.files.claim_output`).
 
     Parameters
     ----------
@@ -303,36 +413,63 @@ def run_sweep(
         Address of a running Dask scheduler (``tcp://host:port``); by default an embedded
         `LocalCluster` with ``workers`` single-threaded processes.
     resume : bool
-        Continue the sweep stored in ``out``: only the tasks not on disk run.
+        Continue the sweep stored in ``out``: only the tasks not on disk run, and those
+        whose files cannot be read.
     workers : int, optional
         LocalCluster size (default: the machine's cores).
     progress : SweepProgress, optional
+    note : callable, optional
+        Receives a line to show a person: the unreadable task files a resumed sweep
+        recomputes.
 
     Raises
     ------
     InputError, OutputError
-        Bad arguments, an unreachable scheduler, an output directory in the way.
+        Bad arguments, an unreachable scheduler or one without workers, an output
+        directory in the way or in use by another run.
+    ClusterInterrupted
+        The cluster stopped running the tasks (a lost scheduler): the finished ones are
+        on disk, and ``resume`` continues.
     """
     sweep.validate()
     check_workers(workers)
     out = Path(out)
-    prepare(sweep, out, resume=resume)
-    tasks = sweep.tasks()
-    pending = [t for t in tasks if not t.path(out).exists()]
+    if resume:
+        check_resumable(out)  # before the claim creates the directory
     bar = progress if progress is not None else _Silent()
-    bar.start(len(tasks), len(tasks) - len(pending))
-    if pending:
-        with dask_client(scheduler, workers) as client:
-            for task, rows in submit_tasks(client, pending, sweep):
-                write_rows(task.path(out), rows)
-                bar.finished(task, rows)
-    return load_rows(out)
+    with claim_output(out):
+        new = prepare(sweep, out, resume=resume)
+        done = 0 if new else _drop_unreadable(out, note or (lambda line: None))
+        total = sweep.task_count()
+        # the cluster only for tasks left to run; the spec and the bar once it is reached
+        with dask_client(scheduler, workers) if done < total else nullcontext() as client:
+            if new:
+                atomic_write(
+                    out / SPEC_NAME,
+                    lambda tmp: tmp.write_text(json.dumps(sweep.to_json(), indent=2)),
+                )
+            bar.start(total, done)
+            if client is not None:
+                pending = (task for task in sweep.tasks() if not task.path(out).exists())
+                for task, rows in submit_tasks(client, pending, sweep):
+                    write_rows(task.path(out), rows)
+                    bar.finished(task, rows)
+        return load_rows(out)
 
 
 def submit_tasks(
-    client: Any, tasks: list[Task], sweep: Sweep
+    client: Any, tasks: Iterable[Task], sweep: Sweep, *, token: str | None = None
 ) -> Iterator[tuple[Task, list[dict[str, Any]]]]:
-    """Submit ``tasks`` and yield (task, rows) as each finishes, failed ones included."""
-    calls = [Call(task, run_task, (task, sweep), task.key) for task in tasks]
+    """Submit ``tasks`` (a bounded window at a time: `as_finished`) under the Dask keys of
+    the run ``token`` (default: a new one) and yield (task, rows) as each finishes, failed
+    ones included (`task_failed_rows`).
+
+    Raises
+    ------
+    ClusterInterrupted
+        The cluster stopped running them (`as_finished`).
+    """
+    token = token if token is not None else uuid.uuid4().hex[:12]
+    calls = (Call(task, run_task, (task, sweep), task.key(token)) for task in tasks)
     for task, rows, error in as_finished(client, calls):
-        yield task, rows if error is None else failed_rows(task, sweep, error)
+        yield task, rows if error is None else task_failed_rows(task, sweep, error)

@@ -25,7 +25,8 @@ from reference.scenario import WIPER
 
 from ..atlas.cells import INITIAL_STATES, Axis
 from ..atlas.outputs import write_outputs
-from ..atlas.sweep import CELLS_DIR, SPEC_NAME, Sweep, run_sweep
+from ..atlas.sweep import CELLS_DIR, SPEC_NAME, Sweep, check_resumable, run_sweep
+from ..cluster import ClusterInterrupted, check_workers
 from ..cost import (
     SECONDS_PER_SIMULATED_SECOND,
     describe,
@@ -33,7 +34,7 @@ from ..cost import (
     suite_runs,
     sweep_runs,
 )
-from ..engine_runs import EngineRun, expand, installed_engines
+from ..engine_runs import EngineRun, expand, installed_engines, no_repeats
 from ..files import InputError, claim_output, prepare_outputs, remove_outputs
 from ..suite import figures, report
 from ..suite.recording import write_recording
@@ -489,7 +490,11 @@ def _sweep_engines(
 ) -> tuple[EngineRun, ...]:
     """Every (variant, friction, profile, dt) run the named engines support; a mode a
     variant lacks is skipped with a note. Without ``friction`` each variant runs its
-    `default_friction` (native, else the emulated switch)."""
+    `default_friction` (native, else the emulated switch). A value given twice is refused
+    (`no_repeats`: an `InputError` naming the flag's field)."""
+    for field, values in (("engines", _engines(engines)), ("friction", friction),
+                          ("profile", profile), ("dt", dt)):  # fmt: skip
+        no_repeats(values or (), field)
     names = installed_engines(_engines(engines) or [])
     runs, skipped = expand(names, frictions=friction or "default", profiles=profile, dts=dt)
     for name, absent in skipped:
@@ -607,6 +612,7 @@ def sweep_command(
     named engines against it; rows, summary.json and figures in --out."""
     if force and resume:
         _fail("--force replaces the sweep in --out and --resume continues it; give one")
+    claim = ExitStack()  # --out, one run at a time: from --force's clearing to the figures
     try:
         sweep = Sweep(
             eta=eta,
@@ -617,26 +623,38 @@ def sweep_command(
             states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
         )
         sweep.validate()
+        check_workers(workers)
+        if resume:
+            check_resumable(out)  # every check before the claim creates --out
+        claim.enter_context(claim_output(out))
         if force:
             remove_outputs(_earlier_sweep(out), within=out)
         _note_sweep_cost(sweep, out, workers=workers, scheduler=scheduler)
         bar = SweepBar()
         try:
             rows = run_sweep(sweep, out, scheduler=scheduler, resume=resume, workers=workers,
-                             progress=bar)  # fmt: skip
+                             progress=bar, note=_note)  # fmt: skip
         finally:
             bar.stop()
+        written = write_outputs(sweep, rows, out)
     except InputError as exc:
         _fail_input(exc)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ClusterInterrupted) as exc:
+        why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"interrupted: {exc}"
         kept = len(list((out / CELLS_DIR).glob("*/*.parquet")))
-        typer.echo(f"stickslip: interrupted; {kept} finished tasks kept in {out / CELLS_DIR}; "
+        typer.echo(f"stickslip: {why}; {kept} finished tasks kept in {out / CELLS_DIR}; "
                    "rerun with --resume to continue", err=True)  # fmt: skip
         raise typer.Exit(EXIT_INTERRUPTED) from None
-    written = write_outputs(sweep, rows, out)
+    finally:
+        claim.close()
     print_atlas(written.summary)
     figures = "\n".join(f"figure: {f}" for f in written.figures)
     out_console.print(f"rows: {out / CELLS_DIR}/\nsummary: {written.summary_path}\n{figures}")
+
+
+def _note(line: str) -> None:
+    """A line for the person running the sweep (`run_sweep`'s ``note``)."""
+    typer.echo(f"note: {line}", err=True)
 
 
 @app.command("view")
