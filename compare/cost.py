@@ -10,7 +10,12 @@ machine; a loaded or faster machine scales them all, and a motion with longer st
 the measured case costs ``drake-continuous`` more (see `SECONDS_PER_SIMULATED_SECOND`).
 
 The constants below were measured by ``python -m compare.cost`` (`measure`), which prints
-them in this module's format; rerun it after changing an adapter or the machine.
+them in this module's format; rerun it after changing an adapter or the machine. A suite
+also costs its runner's own process `SCENARIO_SECONDS` a scenario, and a sweep's exact
+reference `REFERENCE_CELL_SECONDS` a cell (`sweep_cost`).
+
+A command whose estimate exceeds `LIMIT_SECONDS` (a day) on its workers is refused before
+it starts (`check_limit`), unless asked to go on (the command line's ``--no-limit``).
 
 Examples
 --------
@@ -28,28 +33,40 @@ import math
 import statistics
 import time
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
 
 from engines import PROFILES, REGISTRY
 from reference import Scenario
+from reference.maps import g0
 
-from .atlas.cells import initial_state
+from .atlas.cells import INITIAL_STATES
 from .atlas.sweep import Sweep, Task
 from .engine_runs import EngineRun, installed_engines
+from .files import InputError
 from .suite.run import plan
 from .suite.suite_file import Suite, default_suite_path, load_suite
 
 __all__ = [
     "ADAPTIVE",
+    "LIMIT_SECONDS",
     "MEASURED",
+    "REFERENCE_CELL_SECONDS",
+    "SCENARIO_SECONDS",
     "SECONDS_PER_SIMULATED_SECOND",
     "START_SECONDS",
     "STEPS_PER_SECOND",
+    "SweepCost",
+    "check_limit",
     "describe",
     "estimate_seconds",
     "measure",
     "run_seconds",
     "suite_runs",
-    "sweep_runs",
+    "suite_seconds",
+    "sweep_cost",
 ]
 
 #: When, where and how the constants were measured.
@@ -135,6 +152,25 @@ SECONDS_PER_SIMULATED_SECOND: dict[Key, float] = {
 }
 
 
+#: Seconds a suite's runner spends on each scenario in its own process, besides the engine
+#: runs: the exact solve, the recording, the figures and the report's section. Measured
+#: (2026-12-15, this machine): suites of 1, 9 and 17 scenarios of one 1-period pymunk run
+#: each took 6.0, 11.3 and 17.3 s, 0.7 s a scenario over a fixed ~5.5 s.
+SCENARIO_SECONDS = 0.7
+
+#: Compute seconds of the exact reference per cell of a sweep, its four initial states
+#: (`compare.atlas.cells.INITIAL_STATES`) up to 50 surface periods each. Measured
+#: (2026-12-15, this machine, one process): 60 x 60 cells over the atlas benchmark's grid
+#: (Omega 0.05..3, alpha 0.1..20) took 0.30 ms a cell at eta = 0.85 and 0.32 ms at 0.2.
+#: A cell that settles stops early, so more periods cost at most proportionally; cells at
+#: low Omega cost more (3.8 ms at Omega = 1e-4, many events a surface period).
+REFERENCE_CELL_SECONDS = 3.2e-4
+
+#: The most estimated time, on the workers at hand, that a command starts without being
+#: told to (`check_limit`): a day.
+LIMIT_SECONDS = 24 * 3600.0
+
+
 def run_seconds(run: EngineRun, t_end: float) -> float:
     """Estimated wall seconds of one engine run from t = 0 to ``t_end`` [s].
 
@@ -143,10 +179,15 @@ def run_seconds(run: EngineRun, t_end: float) -> float:
     KeyError
         For a variant, mode or profile that was never measured (rerun `measure`).
     """
+    return float(_run_seconds(run, np.asarray(t_end, dtype=float)))
+
+
+def _run_seconds(run: EngineRun, t_end: NDArray[np.float64]) -> NDArray[np.float64]:
+    """`run_seconds` of ``run`` for each of the horizons ``t_end``."""
     start, key = START_SECONDS[run.variant], (run.variant, run.friction, run.profile)
     if run.variant in ADAPTIVE:
         return start + t_end * SECONDS_PER_SIMULATED_SECOND[key]
-    return start + math.ceil(t_end / run.dt - 1e-9) / STEPS_PER_SECOND[key]
+    return start + np.ceil(t_end / run.dt - 1e-9) / STEPS_PER_SECOND[key]
 
 
 def estimate_seconds(runs: Iterable[tuple[EngineRun, float]], *, workers: int = 1) -> float:
@@ -157,6 +198,55 @@ def estimate_seconds(runs: Iterable[tuple[EngineRun, float]], *, workers: int = 
     seconds, the reference solves less (they are exact and fast).
     """
     return sum(run_seconds(run, t_end) for run, t_end in runs) / max(workers, 1)
+
+
+def suite_seconds(
+    runs: Iterable[tuple[EngineRun, float]], scenarios: int, *, workers: int = 1
+) -> float:
+    """Estimated wall seconds of a suite: its engine ``runs`` (`estimate_seconds`) shared
+    by ``workers``, and `SCENARIO_SECONDS` for each of its ``scenarios`` in the runner's
+    own process.
+
+    >>> suite_seconds([], 100)
+    70.0
+    """
+    return estimate_seconds(runs, workers=workers) + scenarios * SCENARIO_SECONDS
+
+
+def check_limit(seconds: float, *, workers: int | None) -> None:
+    """Refuse an estimate above `LIMIT_SECONDS`.
+
+    Parameters
+    ----------
+    seconds : float
+        The estimated wall time on ``workers`` processes [s].
+    workers : int or None
+        How many share the work; None for the workers of an external scheduler, which
+        are not counted here (``seconds`` is then the whole compute).
+
+    Raises
+    ------
+    InputError
+        ``field = "no_limit"``: the estimate, the limit and how to go on regardless.
+
+    Examples
+    --------
+    >>> check_limit(3600.0, workers=2)
+    >>> check_limit(2e5, workers=2)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    compare.files.InputError: the estimated time, about 56 h on 2 workers, is above the ...
+    """
+    if seconds <= LIMIT_SECONDS:
+        return
+    on = describe(seconds, workers=workers or 1)
+    if workers is None:
+        on += " (the scheduler's workers are not counted)"
+    raise InputError(
+        f"the estimated time, {on}, is above the limit of {LIMIT_SECONDS / 3600:.0f} h; make "
+        "the run smaller, or give --no-limit to start it anyway",
+        field="no_limit",
+    )
 
 
 def suite_runs(suite: Suite, engines: Sequence[str] | None = None) -> list[tuple[EngineRun, float]]:
@@ -172,18 +262,53 @@ def suite_runs(suite: Suite, engines: Sequence[str] | None = None) -> list[tuple
     return [(job, spec.t_end) for spec in suite.scenarios for job in plan(spec, chosen)]
 
 
-def sweep_runs(sweep: Sweep, tasks: Iterable[Task] | None = None) -> list[tuple[EngineRun, float]]:
-    """The engine runs of ``sweep``'s engine ``tasks`` (default: all of them) with their
-    t_end: every initial state that exists in a cell, ``periods`` surface periods each."""
-    runs = []
-    for task in sweep.tasks() if tasks is None else tasks:
-        if task.engine is None:
-            continue
-        for _, _, omega, alpha in task.cells:
-            scenario = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=sweep.eta)
-            states = [s for s in sweep.states if initial_state(scenario, s) is not None]
-            runs += [(task.engine, sweep.periods * scenario.period_b)] * len(states)
-    return runs
+@dataclass(frozen=True)
+class SweepCost:
+    """What a sweep's tasks cost: their engine runs, their reference cells, and the
+    estimated compute seconds of both (on one worker)."""
+
+    runs: int
+    cells: int
+    seconds: float
+
+
+def sweep_cost(sweep: Sweep, tasks: Iterable[Task] | None = None) -> SweepCost:
+    """The estimated cost of ``sweep``'s ``tasks`` (default: all of them, counted from the
+    grid, so a grid of millions of cells is estimated in a moment).
+
+    An engine task runs every initial state that exists in its cell (the sliding cycle's
+    where alpha >= g0, eq. 22), ``periods`` surface periods each (`run_seconds`); a
+    reference cell costs `REFERENCE_CELL_SECONDS`, scaled by its states and by ``periods``
+    over 50 where more (an upper bound: a cell that settles stops early).
+    """
+    engine_cells: dict[EngineRun, NDArray[np.float64]] = {}  # (Omega, alpha) rows
+    if tasks is None:
+        grid = np.meshgrid(sweep.omega.values(), sweep.alpha.values(), indexing="ij")
+        pairs = np.column_stack([grid[0].ravel(), grid[1].ravel()])
+        cells = len(pairs)
+        engine_cells = {run: pairs for run in sweep.engines}
+    else:
+        cells = 0
+        gathered: dict[EngineRun, list[tuple[float, float]]] = {}
+        for task in tasks:
+            if task.engine is None:
+                cells += len(task.cells)
+            else:
+                gathered.setdefault(task.engine, []).extend((o, a) for _, _, o, a in task.cells)
+        engine_cells = {run: np.array(c, dtype=float) for run, c in gathered.items()}
+    per_cell = REFERENCE_CELL_SECONDS * len(sweep.states) / len(INITIAL_STATES)
+    seconds = cells * per_cell * max(sweep.periods / 50.0, 1.0)
+    omega_n = Scenario.from_dimensionless(alpha=1.0, Omega=1.0, eta=sweep.eta).omega_n
+    runs = 0
+    for run, at in engine_cells.items():
+        omega, alpha = at[:, 0], at[:, 1]
+        states = np.full(len(at), len(sweep.states))
+        if "cycle" in sweep.states:
+            states -= alpha < g0(Omega=omega, eta=sweep.eta)
+        t_end = sweep.periods * 2.0 * math.pi / (omega * omega_n)
+        runs += int(states.sum())
+        seconds += float(np.sum(states * _run_seconds(run, t_end)))
+    return SweepCost(runs, cells, seconds)
 
 
 def describe(seconds: float, *, workers: int = 1) -> str:
@@ -191,6 +316,8 @@ def describe(seconds: float, *, workers: int = 1) -> str:
 
     >>> describe(0.2), describe(44.0), describe(9000.0, workers=16)
     ('under a second on 1 worker', 'about 44 s on 1 worker', 'about 2.5 h on 16 workers')
+    >>> describe(1.4e6)
+    'about 389 h on 1 worker'
     """
     on = f"on {workers} worker" + ("s" if workers != 1 else "")
     if seconds < 1:
@@ -199,7 +326,8 @@ def describe(seconds: float, *, workers: int = 1) -> str:
         return f"about {seconds:.0f} s {on}"
     if seconds < 100 * 60:
         return f"about {seconds / 60:.0f} min {on}"
-    return f"about {seconds / 3600:.2g} h {on}"
+    hours = seconds / 3600
+    return f"about {hours:.2g} h {on}" if hours < 100 else f"about {hours:.0f} h {on}"
 
 
 # --- measuring the constants ----------------------------------------------------------------

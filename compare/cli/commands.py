@@ -1,8 +1,11 @@
 """The ``stickslip`` command line: run the suite, compare one scenario, solve, view.
 
 Exit status: 0 when the run completed, 1 when a ``--fail-on`` threshold is exceeded,
-2 for bad input (one line on stderr, nothing overwritten), 130 when interrupted (the rows
-finished so far stay in ``results.parquet``).
+2 for bad input -- a usage error (a missing or unknown option, a value of the wrong type),
+a value out of range, a run above the time limit without ``--no-limit``, or an output that
+cannot be written (a full disk; what was written stays whole): one line on stderr,
+nothing overwritten --, 130 when interrupted (the rows finished so far stay in
+``results.parquet``).
 """
 
 from __future__ import annotations
@@ -13,14 +16,17 @@ import os
 import socket
 import subprocess
 import sys
+from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
 from typing import Annotated, Any, NoReturn
 
 import pandas as pd
 import typer
+from typer._click.exceptions import NoArgsIsHelpError, UsageError
+from typer.core import TyperGroup
 
-from reference import REFERENCE, solve
+from reference import REFERENCE, Solution, solve
 from reference.scenario import WIPER
 
 from ..atlas.cells import INITIAL_STATES, Axis
@@ -28,18 +34,36 @@ from ..atlas.outputs import write_outputs
 from ..atlas.sweep import CELLS_DIR, SPEC_NAME, Sweep, check_resumable, run_sweep
 from ..cluster import ClusterInterrupted, check_workers
 from ..cost import (
+    LIMIT_SECONDS,
     SECONDS_PER_SIMULATED_SECOND,
+    check_limit,
     describe,
     estimate_seconds,
     suite_runs,
-    sweep_runs,
+    suite_seconds,
+    sweep_cost,
 )
 from ..engine_runs import EngineRun, expand, installed_engines, no_repeats
-from ..files import InputError, claim_output, prepare_outputs, remove_outputs
+from ..files import (
+    InputError,
+    atomic_write,
+    check_free_to_record,
+    claim_output,
+    prepare_outputs,
+    remove_outputs,
+    writing,
+)
 from ..suite import figures, report
 from ..suite.recording import write_recording
 from ..suite.run import Outputs, horizon, plan, run_suite, time_grid
-from ..suite.suite_file import Suite, default_suite_path, load_suite, scenario_suite
+from ..suite.suite_file import (
+    DEFAULTS,
+    Suite,
+    SuiteScenario,
+    default_suite_path,
+    load_suite,
+    scenario_suite,
+)
 from ..suite.thresholds import Check, check_plan, load_thresholds, violations
 from .render import (
     SuiteBar,
@@ -53,7 +77,64 @@ from .render import (
 
 __all__ = ["app", "bench_app"]
 
+
+class OneLineErrors(TyperGroup):
+    """The command group: a usage error -- a missing or unknown option or command, a value
+    of the wrong type or out of its range -- is one line on stderr naming the option, what
+    it expects and what it got, with exit status 2 (click's own report is a usage block of
+    five or six lines). Called with no command at all, it shows the help, as click does."""
+
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        windows_expand_args: bool = True,
+        **extra: Any,
+    ) -> Any:
+        """Run the command line (``args``, default ``sys.argv[1:]``) as click does, but
+        report a usage error in one line; without ``standalone_mode`` as click does."""
+        if not standalone_mode:  # the caller handles the errors itself
+            return super().main(args, prog_name, complete_var, False, windows_expand_args, **extra)
+        argv = list(sys.argv[1:] if args is None else args)
+        try:
+            code = super().main(argv, prog_name, complete_var, False, windows_expand_args, **extra)
+        except NoArgsIsHelpError as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except UsageError as exc:
+            typer.echo(f"stickslip: error: {_usage_line(exc, argv)}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _usage_line(exc: UsageError, argv: list[str]) -> str:
+    """A usage error in one line: click's message (which names the option and what it
+    expects), the value given where click leaves it out, and where the help is."""
+    message = " ".join(exc.format_message().split()).rstrip(".")
+    param = getattr(exc, "param", None)
+    given = _given(argv, param.opts) if param is not None else None
+    if given is not None:
+        message = f"{message}, got {given!r}"
+    where = exc.ctx.command_path if exc.ctx is not None else "stickslip"
+    return f"{message} (see {where} --help)"
+
+
+def _given(argv: list[str], opts: Sequence[str]) -> str | None:
+    """The last value ``argv`` gives the option ``opts`` (``--x V`` or ``--x=V``), if any."""
+    value = None
+    for i, arg in enumerate(argv):
+        name, eq, rest = arg.partition("=")
+        if name in opts and eq:
+            value = rest
+        elif arg in opts and i + 1 < len(argv):
+            value = argv[i + 1]
+    return value
+
+
 app = typer.Typer(
+    cls=OneLineErrors,
     name="stickslip",
     help="How faithfully physics engines reproduce stick-slip friction, against an exact "
     "reference (the wiper-blade model).",
@@ -130,18 +211,36 @@ def _run(
     scheduler: str | None,
     tolerance: str | None,
     force: bool,
+    no_limit: bool,
 ) -> None:
     """Run ``suite`` into ``out`` on Dask (``workers`` local processes, or the cluster of
-    ``scheduler``), print the ranking, and exit with the right status."""
+    ``scheduler``), print the ranking, and exit with the right status.
+
+    Refused before anything is written (exit 2, one line): ``--engines`` that names no
+    engine or one twice, a plan of no engine run, and -- unless ``no_limit`` -- an estimated
+    time above `compare.cost.LIMIT_SECONDS` on the workers.
+    """
     tol = _tolerance(tolerance)
     try:
         checks: tuple[Check, ...] = () if fail_on is None else load_thresholds(fail_on)
-        chosen = installed_engines(_engines(engines))
+        names = _engines(engines)
+        if names is not None and not names:
+            _fail(f"--engines must name at least one engine variant, got {engines!r}")
+        no_repeats(names or (), "engines")
+        chosen = installed_engines(names)
         planned = [(spec, job) for spec in suite.scenarios for job in plan(spec, chosen)]
+        if not planned:
+            _fail(f"--engines: no scenario of {suite.source} runs any of {list(chosen)} "
+                  "(its engines, frictions and profiles filters leave no run)")  # fmt: skip
         check_plan(checks, [(spec.name, job) for spec, job in planned])
-        bar = SuiteBar(_estimate([(job, spec.t_end) for spec, job in planned], workers, scheduler))
+        runs = [(job, spec.t_end) for spec, job in planned]
+        n = None if scheduler is not None else workers or os.cpu_count() or 1
+        seconds = suite_seconds(runs, len(suite.scenarios), workers=n or 1)
+        if not no_limit:
+            check_limit(seconds, workers=n)
+        bar = SuiteBar(_estimate(len(runs), seconds, n))
         try:
-            done = run_suite(suite, out, engines=_engines(engines), progress=bar, force=force,
+            done = run_suite(suite, out, engines=names, progress=bar, force=force,
                              workers=workers, scheduler=scheduler, tolerance=tol)  # fmt: skip
         finally:
             bar.stop()
@@ -166,16 +265,14 @@ def _run(
             raise typer.Exit(EXIT_THRESHOLD)
 
 
-def _estimate(
-    runs: list[tuple[EngineRun, float]], workers: int | None, scheduler: str | None
-) -> str:
-    """The line a suite prints as it starts: its runs and their estimated time."""
-    if scheduler is not None:
-        cost = f"{describe(estimate_seconds(runs))} of compute, shared by the scheduler's workers"
+def _estimate(runs: int, seconds: float, workers: int | None) -> str:
+    """The line a suite prints as it starts: its ``runs`` and their estimated ``seconds``
+    on ``workers`` local processes (None: the workers of a scheduler, not counted here)."""
+    if workers is None:
+        cost = f"{describe(seconds)} of compute, shared by the scheduler's workers"
     else:
-        n = workers or os.cpu_count() or 1
-        cost = describe(estimate_seconds(runs, workers=n), workers=n)
-    return f"note: {len(runs)} engine runs, {cost}"
+        cost = describe(seconds, workers=workers)
+    return f"note: {runs} engine runs, {cost}"
 
 
 def _tolerance(value: str | None) -> float:
@@ -191,12 +288,14 @@ def _tolerance(value: str | None) -> float:
     return tolerance
 
 
-def _one_scenario(name: str, fields: dict[str, Any]) -> Suite:
+def _one_scenario(name: str, fields: dict[str, Any], *, unflagged: str | None = None) -> Suite:
     """The scenario of a command's flags (those given; a suite file's field names), each
-    quantity one way; bad input exits 2 with a line naming the flags."""
+    quantity one way; bad input exits 2 with a line naming the flags. ``unflagged`` names
+    ``dt`` in messages where the command has no ``--dt``."""
     given = {k: v for k, v in fields.items() if v is not None}
+    flags = FLAGS if unflagged is None else {**FLAGS, "dt": unflagged}
     try:
-        return scenario_suite(name, given, spell=lambda field: FLAGS.get(field, field))
+        return scenario_suite(name, given, spell=lambda field: flags.get(field, field))
     except InputError as exc:
         _fail(str(exc))
 
@@ -213,6 +312,8 @@ def _wiper(key: str, unit: str = "") -> str:
     return f"(default: the paper's wiper blade, {mantissa.rstrip('0.')}e{int(exponent)}{unit})"
 
 
+#: How `solve` names the step its recording is sampled at (it has no ``--dt``).
+SAMPLING_STEP = f"the recording's sampling step dt ({DEFAULTS['dt'][0]:g} s)"
 #: The engine variant `compare` leaves out unless named: it is the costliest by far.
 CONTINUOUS = "drake-continuous"
 _DRAKE_COST = SECONDS_PER_SIMULATED_SECOND[CONTINUOUS, "native", "tuned"]
@@ -261,6 +362,14 @@ ToleranceOpt = Annotated[
         f"{report.DEFAULT_TOLERANCE:g}).",
     ),
 ]  # fmt: skip
+NoLimitOpt = Annotated[
+    bool,
+    typer.Option(
+        "--no-limit",
+        help=f"Start even when the estimated time exceeds {LIMIT_SECONDS / 3600:.0f} h on the "
+        "workers (without it such a run is refused, with the estimate).",
+    ),
+]
 ForceOpt = Annotated[
     bool,
     typer.Option(
@@ -352,6 +461,7 @@ def suite_command(
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     tolerance: ToleranceOpt = None,
+    no_limit: NoLimitOpt = False,
 ) -> None:
     """Run every scenario of a suite on the engines; write results, report, recordings."""
     try:
@@ -359,7 +469,7 @@ def suite_command(
     except InputError as exc:
         _fail_input(exc)
     _run(chosen, engines, out, fail_on, workers=workers, scheduler=scheduler,
-         tolerance=tolerance, force=force)  # fmt: skip
+         tolerance=tolerance, force=force, no_limit=no_limit)  # fmt: skip
 
 
 @app.command("compare", short_help="Every engine on one scenario, side by side.")
@@ -388,6 +498,7 @@ def compare_command(
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     tolerance: ToleranceOpt = None,
+    no_limit: NoLimitOpt = False,
 ) -> None:
     """Every engine on one scenario, side by side: the same outputs as the suite.
 
@@ -403,7 +514,7 @@ def compare_command(
     suite = _one_scenario("compare", fields)
     engines = _compare_engines(engines, suite)
     _run(suite, engines, out, fail_on, workers=workers, scheduler=scheduler,
-         tolerance=tolerance, force=force)  # fmt: skip
+         tolerance=tolerance, force=force, no_limit=no_limit)  # fmt: skip
 
 
 def _fields(**values: Any) -> dict[str, Any]:
@@ -457,7 +568,7 @@ def solve_command(
         eta=eta, mass=mass, stiffness=stiffness, mu_s=mu_s, load=load, periods=periods,
         x0=x0, v0=v0,
     )  # fmt: skip
-    spec = _one_scenario("reference", fields).scenarios[0]
+    spec = _one_scenario("reference", fields, unflagged=SAMPLING_STEP).scenarios[0]
     with ExitStack() as claim:
         if out is not None:  # one run at a time in --out, from its check to its last file
             try:
@@ -468,11 +579,27 @@ def solve_command(
         sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
         print_events(spec, sol.events, max_events)
         if png is not None and rrd is not None:
-            fig = figures.reference_figure(spec, sol)
-            png.write_bytes(base64.b64decode(fig.png))
-            grid = sol.sample(time_grid(spec))
-            write_recording(rrd, spec.name, grid, sol.events, [])
+            try:
+                _write_reference(spec, sol, png, rrd)
+            except InputError as exc:
+                _fail_input(exc)
             out_console.print(f"figure: {png}\nrecording: {rrd}")
+
+
+def _write_reference(spec: SuiteScenario, sol: Solution, png: Path, rrd: Path) -> None:
+    """Write the reference's figure and recording, each whole or not at all.
+
+    Raises
+    ------
+    OutputError
+        When one cannot be written (a full disk), naming it.
+    """
+    fig = figures.reference_figure(spec, sol)
+    with writing(png, "figure"):
+        atomic_write(png, lambda tmp: tmp.write_bytes(base64.b64decode(fig.png)))
+    check_free_to_record(rrd)
+    with writing(rrd, "recording", errors=(OSError, RuntimeError)):  # rerun: RuntimeError
+        write_recording(rrd, spec.name, sol.sample(time_grid(spec)), sol.events, [])
 
 
 def _solve_outputs(out: Path, *, force: bool) -> tuple[Path, Path]:
@@ -516,22 +643,32 @@ def _earlier_sweep(out: Path) -> list[Path]:
 
 
 def _note_sweep_cost(
-    sweep: Sweep, out: Path, *, workers: int | None, scheduler: str | None
+    sweep: Sweep,
+    out: Path,
+    *,
+    workers: int | None,
+    scheduler: str | None,
+    force: bool,
+    no_limit: bool,
 ) -> None:
-    """Print the estimated engine time of the sweep's tasks not yet on disk in ``out``
-    (`compare.cost`), shared by ``workers`` local processes (default: one per core) or by
-    the workers of an external ``scheduler``, whose number is not known here."""
-    pending = [task for task in sweep.tasks() if not task.path(out).exists()]
-    runs = sweep_runs(sweep, pending)
-    if not runs:
-        return
-    seconds = estimate_seconds(runs)
-    if scheduler is not None:
-        cost = f"{describe(seconds)}, shared by the scheduler's workers"
+    """Print the estimated time of the sweep's tasks still to compute in ``out`` -- all of
+    them with ``force`` or where ``out`` holds no rows, else those not on disk --
+    (`compare.cost.sweep_cost`: the engine runs and the exact reference), shared by
+    ``workers`` local processes (default: one per core) or by the workers of an external
+    ``scheduler``, whose number is not known here; unless ``no_limit``, refuse it above
+    `compare.cost.LIMIT_SECONDS` (`check_limit`)."""
+    on_disk = not force and any((out / CELLS_DIR).glob("source=*/*.parquet"))
+    pending = [t for t in sweep.tasks() if not t.path(out).exists()] if on_disk else None
+    cost = sweep_cost(sweep, pending)
+    n = None if scheduler is not None else workers or os.cpu_count() or 1
+    if not no_limit:
+        check_limit(cost.seconds / (n or 1), workers=n)
+    if n is None:
+        time = f"{describe(cost.seconds)}, shared by the scheduler's workers"
     else:
-        n = workers if workers is not None and workers > 0 else os.cpu_count() or 1
-        cost = describe(seconds / n, workers=n)
-    typer.echo(f"note: {len(runs)} engine runs, {cost}", err=True)
+        time = describe(cost.seconds / n, workers=n)
+    typer.echo(f"note: {cost.runs} engine runs, {time} (with the exact reference of "
+               f"{cost.cells} cells)", err=True)  # fmt: skip
 
 
 @app.command("sweep", short_help="Regime atlas over (Omega, alpha) at one eta.")
@@ -607,6 +744,7 @@ def sweep_command(
         bool, typer.Option("--resume", help="Continue the sweep in --out; skip finished cells.")
     ] = False,
     force: ForceOpt = False,
+    no_limit: NoLimitOpt = False,
 ) -> None:
     """Regime atlas over (Omega, alpha) at one eta, on Dask: the exact reference, and the
     named engines against it; rows, summary.json and figures in --out."""
@@ -626,10 +764,11 @@ def sweep_command(
         check_workers(workers)
         if resume:
             check_resumable(out)  # every check before the claim creates --out
+        _note_sweep_cost(sweep, out, workers=workers, scheduler=scheduler, force=force,
+                         no_limit=no_limit)  # fmt: skip
         claim.enter_context(claim_output(out))
         if force:
             remove_outputs(_earlier_sweep(out), within=out)
-        _note_sweep_cost(sweep, out, workers=workers, scheduler=scheduler)
         bar = SweepBar()
         try:
             rows = run_sweep(sweep, out, scheduler=scheduler, resume=resume, workers=workers,
@@ -677,6 +816,7 @@ def view_command(
     served on 127.0.0.1 (forward both ports to view it from another machine)."""
     if not recording.is_file():
         _fail(f"recording {recording} does not exist")
+    _check_recording(recording)
     args = ["--bind", "127.0.0.1", "--port", str(grpc_port)]  # its server: this host only
     if web:
         args += ["--web-viewer", "--web-viewer-port", str(web_port)]
@@ -694,6 +834,19 @@ def view_command(
         )
     code = subprocess.call([sys.executable, "-m", "rerun", *args, str(recording)])
     raise typer.Exit(code)
+
+
+def _check_recording(path: Path) -> None:
+    """Exit 2 with one line unless ``path`` is a rerun recording (rerun's reader checks its
+    header, the FourCC ``RRF2``, without reading the rest)."""
+    from rerun.chunk import RrdReader
+
+    try:
+        RrdReader(path)
+    except (RuntimeError, OSError) as exc:  # rerun says why in one line: what it found
+        reason = " ".join(str(exc).split()).removeprefix(f"Failed to read RRD file at {path}: ")
+        _fail(f"recording {path} must be a rerun recording (.rrd), got a file it cannot read "
+              f"({reason})")  # fmt: skip
 
 
 @bench_app.command("reference")
