@@ -272,7 +272,8 @@ def _estimate(runs: int, seconds: float, workers: int | None) -> str:
         cost = f"{describe(seconds)} of compute, shared by the scheduler's workers"
     else:
         cost = describe(seconds, workers=workers)
-    return f"note: {runs} engine runs, {cost}"
+    # measured on the README's compare example: 18 s of runs in a 35 s command
+    return f"note: {runs} engine runs, {cost} (start-up and the report add ~20 s)"
 
 
 def _tolerance(value: str | None) -> float:
