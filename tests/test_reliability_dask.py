@@ -17,7 +17,7 @@ from typing import Any
 import pandas as pd
 import pytest
 from distributed import Client
-from test_sweep import TINY, _cli, _comparable, _expected, _wait_for_cells, loopback
+from test_sweep import BIN, TINY, _cli, _comparable, _expected, _wait_for_cells, loopback
 from typer.testing import CliRunner
 
 from compare import cluster
@@ -70,6 +70,33 @@ def test_a_lost_scheduler_interrupts_the_sweep_and_resume_completes_it(tmp_path)
     assert {p: p.stat().st_mtime_ns for p in kept} == kept
     rows = load_rows(out)
     assert len(rows) == 2 * 16 * 2 and "failed" not in set(rows["regime"])
+
+
+@pytest.mark.slow
+def test_a_lost_scheduler_interrupts_the_suite(tmp_path):
+    """kill -9 the scheduler under a running suite (`stickslip compare` on ``--scheduler``):
+    one line, exit status 130, and the rows on disk are finished runs only -- none for the
+    runs that were in flight (before: a traceback of the lost connection)."""
+    out = tmp_path / "suite"
+    results = out / "results.parquet"
+    with loopback(tmp_path) as lent:
+        argv = [str(BIN / "stickslip"), "compare", "--alpha", "3", "--omega", "0.4", "--eta",
+                "0.6667", "--periods", "20", "--engines", "pymunk", "--out", str(out),
+                "--scheduler", lent.address]  # fmt: skip
+        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)  # fmt: skip
+        deadline = time.monotonic() + 120
+        while not results.exists() and time.monotonic() < deadline:
+            assert proc.poll() is None, "the suite ended before its scheduler was killed"
+            time.sleep(0.05)
+        os.kill(lent.scheduler.pid, signal.SIGKILL)
+        _, stderr = proc.communicate(timeout=90)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    last = stderr.strip().splitlines()[-1]
+    assert last.startswith("stickslip: interrupted: lost the connection to the Dask scheduler")
+    rows = pd.read_parquet(results)
+    assert 0 < len(rows) and set(rows["status"]) == {"ok"}
 
 
 @pytest.mark.slow
