@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import html
 import os
 import signal
@@ -10,11 +11,13 @@ import subprocess
 import sys
 import time
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from typer.testing import CliRunner
+from viewer import vulkan_env
 
 from compare.cli import app
 from compare.suite.report import ERROR_METRIC
@@ -247,6 +250,58 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def _listening(port: int) -> set[str]:
+    """The local addresses that listen on TCP ``port``, as the kernel writes them in
+    /proc/net/tcp and tcp6 (hex: 127.0.0.1 is 0100007F, 0.0.0.0 is 00000000)."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            address, hex_port = local.split(":")
+            if state == "0A" and int(hex_port, 16) == port:  # 0A: LISTEN
+                found.add(address)
+    return found
+
+
+@contextlib.contextmanager
+def x_display() -> Iterator[str]:
+    """A private Xvfb display (Debian's xvfb; Composite on, for the viewer's window)."""
+    xvfb = subprocess.Popen(["Xvfb", "-displayfd", "1", "-nolisten", "tcp", "-extension",
+                             "Composite"], stdout=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert xvfb.stdout is not None
+        yield f":{xvfb.stdout.readline().strip()}"
+    finally:
+        xvfb.terminate()
+        xvfb.wait(timeout=30)
+
+
+def test_view_serves_the_recording_on_this_host_only(tmp_path: Path) -> None:
+    """The native viewer's gRPC server listens on 127.0.0.1 only (before: rerun's default,
+    0.0.0.0, open to the network), in a real window under Xvfb."""
+    code, _, stderr = invoke("solve", "--alpha", "3", "--omega", "0.5", "--eta", "0.5",
+                             "--out", str(tmp_path))  # fmt: skip
+    assert code == 0, stderr
+    grpc = _free_port()
+    with x_display() as display:
+        env = {**os.environ, **vulkan_env(), "DISPLAY": display, "WGPU_BACKEND": "vulkan"}
+        window = subprocess.Popen(
+            [sys.executable, "-c", "from compare.cli import app; app()", "view",
+             str(tmp_path / "reference.rrd"), "--grpc-port", str(grpc)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+            start_new_session=True,
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + 60
+            while not _listening(grpc) and time.monotonic() < deadline:
+                assert window.poll() is None, "the viewer exited before it listened"
+                time.sleep(0.2)
+            assert _listening(grpc) == {"0100007F"}
+        finally:
+            os.killpg(window.pid, signal.SIGTERM)
+            window.wait(timeout=30)
 
 
 def test_view_web_serves_on_localhost_and_says_what_to_forward(tmp_path: Path) -> None:

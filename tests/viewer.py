@@ -128,7 +128,7 @@ def _viewer_executable() -> Path:
     return Path(found)
 
 
-def _vulkan_env() -> dict[str, str]:
+def vulkan_env() -> dict[str, str]:
     """The ``VK_ICD_FILENAMES`` that pins lavapipe, or nothing when the caller names a
     driver; raises :class:`ViewerUnavailable` naming the Debian package that is missing."""
     try:
@@ -288,7 +288,7 @@ def screenshot(
         raise FileNotFoundError(rrd)
     if stable < 1:
         raise ValueError("stable must be at least 1")
-    env_vk = _vulkan_env()
+    env_vk = vulkan_env()
     exe = _viewer_executable()
     start = time.monotonic()
     deadline = start + timeout_s
