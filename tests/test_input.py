@@ -309,11 +309,16 @@ def test_the_estimate_is_within_a_factor_of_a_real_run() -> None:
     if REGISTRY["drake-continuous"].available():  # its cost is per simulated second
         plan.append((EngineRun("drake-continuous", "native", "default", 1e-5), 0.024))
     estimate = estimate_seconds(plan)
+    measured = min(_wall(plan, scenario) for _ in range(2))  # best of two: a burst of load
+    assert estimate / FACTOR < measured < estimate * FACTOR, (estimate, measured)
+
+
+def _wall(plan: list[tuple[EngineRun, float]], scenario: Scenario) -> float:
+    """Wall seconds of the runs of ``plan`` (each an (EngineRun, t_end) pair), one by one."""
     start = time.perf_counter()
     for run, t_end in plan:
         assert run.simulate(scenario, t_end=t_end).ok
-    measured = time.perf_counter() - start
-    assert estimate / FACTOR < measured < estimate * FACTOR, (estimate, measured)
+    return time.perf_counter() - start
 
 
 def test_compare_leaves_drake_continuous_out_and_says_so(tmp_path: Path) -> None:
