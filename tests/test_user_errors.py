@@ -7,6 +7,7 @@ failed row while the rest goes on."""
 from __future__ import annotations
 
 import functools
+import math
 import os
 import re
 import shutil
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
@@ -528,3 +529,39 @@ def test_compare_takes_any_numbers_on_its_options(data: st.DataObject, tmp_path:
     _assert_one_outcome(code, stderr, (out / "results.parquet").is_file())
     if code == 2:
         assert not (out / "results.parquet").exists()
+
+
+#: A valid 2 x 2 reference sweep, field by field (the grids' ends and counts apart): each
+#: example replaces some of these fields by drawn text.
+SWEEP_FIELDS = {
+    "eta": "0.5", "periods": "2",
+    "omega_start": "0.5", "omega_stop": "1", "omega_count": "2",
+    "alpha_start": "1", "alpha_stop": "2", "alpha_count": "2",
+}  # fmt: skip
+
+
+@settings(
+    max_examples=10,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data())
+def test_sweep_takes_any_numbers_on_its_options(data: st.DataObject, tmp_path: Path) -> None:
+    """The exact reference on a 2 x 2 grid from rest, some of its numbers drawn (none: the
+    valid sweep itself). Counts and periods are drawn as numbers of every kind too, so a
+    run that goes through may be long: those drawn are capped at 3 by `assume`."""
+    chosen = data.draw(st.lists(st.sampled_from(list(SWEEP_FIELDS)), max_size=3, unique=True))
+    f = {**SWEEP_FIELDS, **{name: data.draw(NUMBERS) for name in chosen}}
+    for name in ("omega_count", "alpha_count", "periods"):
+        try:
+            assume(float(f[name]) <= 3 or not math.isfinite(float(f[name])))
+        except ValueError:
+            pass  # not a number at all: refused at once
+    out = tmp_path / f"o{len(list(tmp_path.iterdir()))}"
+    code, _, stderr = invoke(
+        "sweep", f"--eta={f['eta']}", f"--periods={f['periods']}",
+        f"--omega={f['omega_start']}:{f['omega_stop']}:{f['omega_count']}",
+        f"--alpha={f['alpha_start']}:{f['alpha_stop']}:{f['alpha_count']}",
+        "--states", "rest", "--workers", "1", "--out", str(out),
+    )  # fmt: skip
+    _assert_one_outcome(code, stderr, (out / "summary.json").is_file())
