@@ -145,18 +145,20 @@ class dask_client:
         self.client = Client(self.cluster)
         return self.client
 
-    def __exit__(self, *exc: object) -> None:
-        if self.client is not None:
-            if self.client.status == "running":
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        # Quiet when leaving on an exception (Ctrl-C, a lost scheduler): the calls given up
+        # are logged by Dask as it closes ("Couldn't gather keys", a cut-short reconnection's
+        # traceback), and the caller reports the interruption itself, in one line.
+        lost = self.client is not None and self.client.status != "running"
+        if kind is not None or lost:
+            logging.disable(logging.ERROR)
+        try:
+            if self.client is not None:
                 self.client.close()
-            else:  # lost: its reconnection, cut short, would log a traceback
-                logging.disable(logging.ERROR)
-                try:
-                    self.client.close()
-                finally:
-                    logging.disable(logging.NOTSET)
-        if self.cluster is not None:
-            self.cluster.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        finally:
+            logging.disable(logging.NOTSET)
 
 
 @dataclass(frozen=True)

@@ -410,9 +410,9 @@ def test_no_limit_starts_it_and_ctrl_c_stops_it_quietly(tmp_path: Path) -> None:
     rest = proc.stderr.read()
     assert proc.wait(timeout=120) == 130
     assert "Traceback" not in rest
-    lines = _error_lines(rest)
-    assert lines[-1].startswith("stickslip: interrupted; "), rest
-    assert lines[-1].endswith("rerun with --resume to continue")
+    (line,) = _error_lines(rest)  # one line: no Dask log of the keys it could not gather
+    assert line.startswith("stickslip: interrupted; "), rest
+    assert line.endswith("rerun with --resume to continue")
 
 
 def test_the_reference_sweep_estimate_is_within_a_factor_of_a_real_one() -> None:
