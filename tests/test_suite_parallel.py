@@ -198,13 +198,26 @@ def _invoke(*args: str) -> tuple[int, str]:
     return result.exit_code, result.stderr
 
 
+@pytest.mark.parametrize("tolerance", ["1e-12", "1e6"])
+def test_the_tolerance_bounds_themselves_give_a_report(tmp_path: Path, tolerance: str) -> None:
+    """At either end of `TOLERANCE_RANGE` the report is drawn (1e281 overflowed the cost
+    chart's log axis in matplotlib: a traceback after every run had finished)."""
+    code, stderr = _invoke("compare", "--alpha", "3", "--omega", "0.4", "--eta", "0.5",
+                           "--engines", "pymunk", "--periods", "0.2", "--dt", "1e-4",
+                           "--workers", "1", "--tolerance", tolerance,
+                           "--out", str(tmp_path / "o"))  # fmt: skip
+    assert code == 0, stderr
+    assert f"{float(tolerance):g}" in (tmp_path / "o" / "report.html").read_text()
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (("--workers", "0"), "--workers must be an integer >= 1, got 0"),
-        (("--tolerance", "0"), "--tolerance must be a number > 0 [x_s], got '0'"),
-        (("--tolerance", "abc"), "--tolerance must be a number > 0 [x_s], got 'abc'"),
-        (("--tolerance", "nan"), "--tolerance must be a number > 0 [x_s], got 'nan'"),
+        (("--tolerance", "0"), "--tolerance must be a number in [1e-12, 1e+06] [x_s] "),
+        (("--tolerance", "abc"), "got 'abc'"),
+        (("--tolerance", "nan"), "--tolerance must be a number in [1e-12, 1e+06]"),
+        (("--tolerance", "1e281"), "above it any run passes), got 1e+281"),
     ],
 )
 def test_bad_flags_are_one_line_and_exit_2(

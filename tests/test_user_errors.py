@@ -16,6 +16,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -421,12 +422,18 @@ def test_the_reference_sweep_estimate_is_within_a_factor_of_a_real_one() -> None
     sweep = Sweep(eta=0.85, omega=Axis("Omega", 0.05, 3.0, 20), alpha=Axis("alpha", 0.1, 20, 20))
     cells = list(sweep.cells())
     reference_rows(sweep.eta, cells[:1], periods=sweep.periods)  # compiled, cached
-    start = time.perf_counter()
-    reference_rows(sweep.eta, cells, periods=sweep.periods)
-    measured = time.perf_counter() - start
+    measured = min(_seconds(lambda: reference_rows(sweep.eta, cells, periods=sweep.periods))
+                   for _ in range(2))  # best of two: a burst of load  # fmt: skip
     estimate = sweep_cost(sweep).seconds
     assert estimate == pytest.approx(len(cells) * REFERENCE_CELL_SECONDS)
     assert estimate / 3 < measured < estimate * 3, (estimate, measured)
+
+
+def _seconds(work: Callable[[], object]) -> float:
+    """Wall seconds ``work()`` takes."""
+    start = time.perf_counter()
+    work()
+    return time.perf_counter() - start
 
 
 # --- 4. repeats and labels --------------------------------------------------------------------

@@ -11,7 +11,6 @@ nothing overwritten --, 130 when interrupted (the rows finished so far stay in
 from __future__ import annotations
 
 import base64
-import math
 import os
 import socket
 import subprocess
@@ -54,6 +53,7 @@ from ..files import (
     writing,
 )
 from ..suite import figures, report
+from ..suite.decision import check_tolerance
 from ..suite.recording import write_recording
 from ..suite.run import Outputs, horizon, plan, run_suite, time_grid
 from ..suite.suite_file import (
@@ -175,6 +175,7 @@ FLAGS = {
     "scheduler": "--scheduler",
     "resume": "--resume",
     "out": "--out",
+    "tolerance": "--tolerance",
 }
 
 
@@ -278,16 +279,22 @@ def _estimate(runs: int, seconds: float, workers: int | None) -> str:
 
 
 def _tolerance(value: str | None) -> float:
-    """``--tolerance`` as a number > 0 (default `report.DEFAULT_TOLERANCE`); else exit 2."""
+    """``--tolerance`` within `decision.TOLERANCE_RANGE` (default
+    `report.DEFAULT_TOLERANCE`); else exit 2."""
     if value is None:
         return report.DEFAULT_TOLERANCE
     try:
-        tolerance = float(value)
+        return check_tolerance(_number(value))
+    except InputError as exc:
+        _fail_input(exc)
+
+
+def _number(text: str) -> float | str:
+    """``text`` as a float, or as it is when it is no number (to be refused by name)."""
+    try:
+        return float(text)
     except ValueError:
-        tolerance = math.nan
-    if not (math.isfinite(tolerance) and tolerance > 0):
-        _fail(f"--tolerance must be a number > 0 [x_s], got {value!r}")
-    return tolerance
+        return text
 
 
 def _one_scenario(name: str, fields: dict[str, Any], *, unflagged: str | None = None) -> Suite:

@@ -28,15 +28,18 @@ import pandas as pd
 from engines import REGISTRY
 
 from ..engine_runs import seconds
+from ..files import InputError
 
 __all__ = [
     "CONFIG",
     "DEFAULT_TOLERANCE",
     "ERROR_METRIC",
     "TIE_RELATIVE",
+    "TOLERANCE_RANGE",
     "Ranking",
     "best_at_each_dt",
     "cheapest_passing",
+    "check_tolerance",
     "judge",
     "pareto_front",
     "rankings",
@@ -49,12 +52,45 @@ ERROR_METRIC = "max_abs_err_xs"
 #: Tuned engines with the paper's law reach 1e-3 .. 1e-2 at dt = 1e-5 s, single-coefficient
 #: laws 1e-1 and more, so this bound separates the two.
 DEFAULT_TOLERANCE = 1e-2
+#: The tolerances a user may give [x_s]: below 1e-12 the bound is under the reference's
+#: own rounding (~1.5e-13 alpha x_s), above 1e6 (the largest alpha the reference takes) it
+#: passes any run that completes -- and the cost chart's log axis would span 300 decades.
+TOLERANCE_RANGE = (1e-12, 1e6)
 #: A configuration of the suite: what a user chooses besides the step.
 CONFIG = ("variant", "friction", "profile")
 #: Two ranked configurations tie when their median errors differ by less than this share:
 #: the metric's own spread between engines that compute the same law (0.1-2 % measured on
 #: the default suite) is below it, the differences between laws and profiles far above.
 TIE_RELATIVE = 1e-2
+
+
+def check_tolerance(tolerance: object) -> float:
+    """``tolerance`` [x_s] as a float within `TOLERANCE_RANGE`.
+
+    Raises
+    ------
+    InputError
+        ``field = "tolerance"``: the range, why, and the value given.
+
+    Examples
+    --------
+    >>> check_tolerance(0.01)
+    0.01
+    >>> check_tolerance(1e281)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    compare.files.InputError: tolerance must be a number in [1e-12, 1e+06] [x_s] ...
+    """
+    low, high = TOLERANCE_RANGE
+    number = isinstance(tolerance, int | float) and not isinstance(tolerance, bool)
+    value = float(tolerance) if number else math.nan  # type: ignore[arg-type]
+    if not low <= value <= high:
+        raise InputError(
+            f"tolerance must be a number in [{low:g}, {high:g}] [x_s] (below it the bound is "
+            f"under the reference's rounding, above it any run passes), got {tolerance!r}",
+            field="tolerance",
+        )
+    return value
 
 
 def judge(results: pd.DataFrame, tolerance: float = DEFAULT_TOLERANCE) -> pd.DataFrame:

@@ -156,7 +156,8 @@ def _fig6(traj: Trajectory) -> Figure:
     ax.plot(traj.t, traj.x / s.x_s, "tab:blue", lw=0.8, label="block x")
     ax.plot(traj.t, traj.x_rel / s.x_s, "tab:red", lw=0.8, label="relative x - x_b")
     ax.set(xlabel="t [s]", ylabel="position [x_s]", title="(a) one surface period")
-    ax.legend(fontsize=8)
+    # placed, not "best": its search over 1e5 points takes seconds and warns on stderr
+    fig.legend(fontsize=8, loc="outside lower center", ncols=3)
     zoom.plot(traj.t, traj.x / s.x_s, "tab:blue", lw=0.3)
     zoom.set(xlabel="t [s]", ylabel="x [x_s]", title="(b) block position alone, magnified")
     return _render(
@@ -175,7 +176,7 @@ def _fig7(traj: Trajectory) -> Figure:
     ax.plot(traj.t, traj.v / v_unit, "tab:blue", lw=0.5, label="block v")
     ax.plot(traj.t, traj.v_b / v_unit, color="0.3", label="surface v_b")
     ax.set(xlabel="t [s]", ylabel="velocity [x_s omega]", title="(a) velocities")
-    ax.legend(fontsize=8)
+    fig.legend(fontsize=8, loc="outside lower center", ncols=2)
     phase.plot(traj.x / s.x_s, traj.v / v_unit, "tab:blue", lw=0.3)
     phase.set(xlabel="x [x_s]", ylabel="v [x_s omega]", title="(b) phase trajectory")
     return _render(
@@ -196,7 +197,7 @@ def _fig8(traj: Trajectory) -> Figure:
     ax.axvline(s.omega_b / (2 * np.pi), color="tab:green", ls=":", label="surface frequency")
     ax.axvline(s.omega_n / (2 * np.pi), color="tab:red", ls=":", label="natural frequency")
     ax.set(xlabel="frequency [Hz]", ylabel="|X(f)| [x_s]", title="spectrum of x(t)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     return _render(
         fig,
         "Fig. 8: wiper blade, frequency spectrum of x(t)",

@@ -47,7 +47,6 @@ from reference.maps import region
 from ..cluster import Call, as_finished, check_workers, dask_client
 from ..engine_runs import EngineRun, expand, installed_engines
 from ..files import (
-    InputError,
     atomic_write,
     check_free_to_record,
     claim_output,
@@ -56,6 +55,7 @@ from ..files import (
 )
 from ..metrics import summarize
 from . import report
+from .decision import check_tolerance
 from .figures import Figure, scenario_figures
 from .recording import Recording
 from .suite_file import Suite, SuiteScenario
@@ -227,7 +227,8 @@ def run_suite(
     """
     progress = progress or _Silent()
     check_workers(workers)
-    _check_tolerance(tolerance)
+    if tolerance is not None:
+        check_tolerance(tolerance)
     chosen = installed_engines(engines)
     outputs = Outputs.for_suite(suite, out_dir)
     plans = [(spec, plan(spec, chosen)) for spec in suite.scenarios]
@@ -250,14 +251,6 @@ def run_suite(
         with writing(outputs.report, "report"):
             report.write_report(outputs.report, suite, results, figures, tolerance=tolerance)
         return SuiteRun(outputs, results, figures)
-
-
-def _check_tolerance(tolerance: float | None) -> None:
-    if tolerance is not None and not (isinstance(tolerance, int | float)
-                                      and math.isfinite(tolerance) and tolerance > 0):  # fmt: skip
-        raise InputError(
-            f"tolerance must be a finite number > 0 [x_s], got {tolerance!r}", field="tolerance"
-        )
 
 
 class _ScenarioRuns:
