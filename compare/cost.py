@@ -121,6 +121,14 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("drake-discrete", "kinetic", "tuned"): 2.71e4,
     ("drake-discrete", "static", "default"): 9.38e3,
     ("drake-discrete", "static", "tuned"): 1.76e4,
+    # Measured later the same day on the loaded machine (`measure(["box2d", "pymunk"])`),
+    # where pymunk ran at 0.4-0.6x its figures above: these are on the slow side.
+    ("box2d", "kinetic", "default"): 6.98e4,
+    ("box2d", "kinetic", "tuned"): 6.1e4,
+    ("box2d", "static", "default"): 6.12e4,
+    ("box2d", "static", "tuned"): 5.5e4,
+    ("box2d", "switch", "default"): 6.18e4,
+    ("box2d", "switch", "tuned"): 6.01e4,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -134,6 +142,7 @@ START_SECONDS: dict[str, float] = {
     "dart": 0.00062,
     "drake-continuous": 0.0,
     "drake-discrete": 0.021,
+    "box2d": 0.0,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
+from .box2d_adapter import Box2DEngine
 from .bullet_adapter import BulletEngine
 from .dart_adapter import DartEngine
 from .drake_adapter import DrakeContinuous, DrakeDiscrete
@@ -20,6 +21,7 @@ REGISTRY["pybullet"] = BulletEngine()
 REGISTRY["dart"] = DartEngine()
 REGISTRY["drake-continuous"] = DrakeContinuous()
 REGISTRY["drake-discrete"] = DrakeDiscrete()
+REGISTRY["box2d"] = Box2DEngine()
 
 
 def get(name: str) -> Engine:

@@ -99,3 +99,15 @@ def assert_coulomb_forces(
         traj.friction[sliding], -np.sign(traj.v_rel[sliding]) * s.F_k, rtol=rtol
     )
     return sliding
+
+
+def first_breakaway(traj: Trajectory, rest_fraction: float) -> tuple[float, float]:
+    """Where a run started at relative rest first slips: the time of its first sliding
+    sample (see `sliding_samples`) and the largest |friction| / F_s of the samples held
+    before it -- the static friction the engine gave before it let go (1 for an exact
+    Coulomb stick, to within one step's growth of the force needed)."""
+    sliding = sliding_samples(traj, rest_fraction)
+    first = int(np.argmax(sliding))
+    assert sliding[first], "the block never slips"
+    held = np.max(np.abs(traj.friction[1:first])) if first > 1 else 0.0
+    return float(traj.t[first]), float(held / traj.scenario.F_s)

@@ -1,0 +1,295 @@
+"""Box2D (pybox2d 2.3.10) adapter: the wiper block resting on a kinematic plate, in 2-D.
+
+The model, in SI units (x along the plate, y up, plate top at y = 0):
+
+- the plate is a wide *kinematic* box whose ``linearVelocity`` is set before every step to
+  the secant (x_b(t + dt) - x_b(t)) / dt, the step-average velocity: Box2D integrates a
+  kinematic body's position with it, so the plate lands on x_b at every step (to float32
+  rounding: measured max |x_plate - x_b| = 2.7e-6 x_s on the stick-slip case; driven by
+  the instantaneous velocity x_b'(t) it drifts 9.8e-3 x_s, 2.1e-5 m). A kinematic body
+  has a velocity the contact solver sees, so it drags the block through friction: it is
+  moved, not teleported;
+- the block is a dynamic box of mass m with ``fixedRotation`` (it cannot tip: the paper's
+  block has one degree of freedom plus the normal one), resting on the plate under gravity
+  and the load P, applied as a force every step (Box2D clears forces after a step);
+- the spring is the explicit force -k x at the position before the step (Box2D has no
+  zero-length spring joint: a distance joint of length 0 has no direction). Box2D's step
+  is semi-implicit Euler (velocities from forces, then positions with the new velocity),
+  symplectic and stable for omega_n dt < 2 (0.0065 at dt = 1e-5);
+- friction is the contact's Coulomb friction. Box2D mixes the two fixtures' coefficients
+  into the contact's as sqrt(mu_A mu_B) when the contact is made; the contact's own
+  ``friction`` can be set afterwards. Both fixtures get the coefficient the run starts
+  with (sqrt(mu mu) is mu exactly in IEEE arithmetic), and a zero-length step at build time
+  makes the contact before the first real step, so the switch can set it from step one.
+
+Sizes: Box2D is tuned for bodies of 0.1 to 10 m (its contact slop is 5 mm and a polygon
+has a 1 cm skin), so the block is a 10 cm box; with a fixed rotation and a flat contact the
+size does not enter the dynamics. With a fixed rotation the two points of the box-on-box
+manifold are redundant (the 2 x 2 normal block is singular) and Box2D solves one of them:
+a single contact point, whose normal and tangent impulses / dt are the reported normal and
+friction forces (exact to float32: N = m g + P to 1e-8 relative).
+
+Everything in Box2D is float32: the block's mass (m to 6e-8 relative), positions,
+velocities, coefficients and impulses. That sets the floor of what it can resolve: the
+plate's float32 position is 2.7e-6 x_s off x_b on the stick-slip case, and the block
+stuck on it moves with it exactly (no creep against the engine's plate, measured 0 over
+20 periods of continuous stick; 5e-6 x_s against x_b).
+
+Friction modes: ``"kinetic"`` and ``"static"`` keep one coefficient. ``"switch"``
+emulates the paper's law (eqs. 1, 15) by setting ``contact.friction`` before each step
+with a predictive check of the force needed to stick (see `_switch_rule`). Box2D has no
+mu_s != mu_k of its own.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from reference import Trajectory
+
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+
+__all__ = [
+    "ITERATIONS",
+    "TUNED_BODY_SETTINGS",
+    "Box2DEngine",
+    "Box2DModel",
+    "build_model",
+]
+
+#: The block's side and the plate's thickness [m]: Box2D's length scale (see the module).
+BLOCK_SIZE = 0.1
+
+#: Velocity and position iterations of ``World.Step`` in both profiles: the 8 and 3 the
+#: Box2D manual recommends (pybox2d has no default; its examples use 6 and 2 or 10 and 10).
+#: Measured on the stick-slip case at dt = 1e-5: (1, 0), (6, 2), (8, 3) and (20, 10) give
+#: the same trajectory to the last bit (one warm-started contact point against a kinematic
+#: plate is solved exactly in the first iteration), so the recommended values are kept.
+ITERATIONS = (8, 3)
+
+#: Block settings of the ``"tuned"`` profile (``"default"`` keeps Box2D's). Box2D puts an
+#: island to sleep when all its bodies, the kinematic plate included, have moved slower
+#: than 0.01 m/s for 0.5 s, and zeroes their velocities; the block wakes on the next step
+#: from rest, so friction has to pull it back to the plate's speed in one step. Measured on
+#: a stick on a slow plate (alpha 0.5, Omega 0.01: peak speed 6.9e-3 m/s) at dt = 1e-5: at
+#: t = 0.4997 s the block's velocity drops to 0 and the friction jumps to 0.82 F_s for one
+#: step (the stick needs 0.06 F_s there), and breaks the stick where the plate is faster
+#: than F_s dt / m. The world's ``allowSleeping = False`` (``doSleep``) does not prevent it
+#: in pybox2d 2.3.10 (measured: the same sleep at the same step); the body's
+#: ``sleepingAllowed = False`` does. Warm starting, continuous physics and sub-stepping
+#: keep their defaults (on, on, off): they do not enter a single resting contact.
+TUNED_BODY_SETTINGS: dict[str, bool] = {"sleepingAllowed": False}
+
+
+def _box2d() -> Any:
+    """The Box2D module, imported without the three DeprecationWarnings its SWIG layer
+    raises at import on Python 3.11+ ("builtin type SwigPyPacked has no __module__
+    attribute", and the same for SwigPyObject and swigvarlink): a warning of the engine's
+    build, not of a run, that would otherwise show in a user's test or warning output."""
+    if "Box2D" in sys.modules:
+        return sys.modules["Box2D"]
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", r"builtin type \w+ has no __module__", DeprecationWarning)
+        import Box2D
+    return Box2D
+
+
+@dataclass
+class Box2DModel:
+    """The built world, its two bodies and which side of the contact the block is on."""
+
+    world: Any
+    plate: Any
+    block: Any
+    #: +1 when the block is the contact's body B (Box2D's impulses act on B as given),
+    #: -1 when it is body A, times the sign of the contact normal's y component.
+    side: float
+
+
+def build_model(spec: RunSpec) -> Box2DModel:
+    """The plate, block and contact of ``spec.scenario`` in a fresh world.
+
+    The world has the settings of ``spec.profile``; the plate is at x_b(0) moving with
+    x_b'(0), the block at the run's start resting on it with the coefficient of
+    ``spec.friction`` (the one a switch starts with). A zero-length step makes the contact
+    (no time passes, nothing moves).
+
+    Raises
+    ------
+    RuntimeError
+        When the zero-length step does not make exactly one touching contact.
+    """
+    Box2D = _box2d()
+
+    s = spec.scenario
+    h = BLOCK_SIZE
+    world = Box2D.b2World(gravity=(0.0, -s.gravity))
+    # Wide enough that the block stays over the plate however far the plate moves.
+    width = 4.0 * (s.amplitude + 20.0 * s.x_s) + 4.0 * h
+    plate = world.CreateKinematicBody(position=(float(s.plate_position(0.0)), -h / 2))
+    plate.linearVelocity = (float(s.plate_velocity(0.0)), 0.0)
+    plate.CreatePolygonFixture(box=(width / 2, h / 2), friction=spec.mu_start)
+    # Both polygons have a skin of b2_polygonRadius: the block rests where the skins touch.
+    skin = 2.0 * Box2D.b2_polygonRadius
+    block = world.CreateDynamicBody(position=(spec.x0, h / 2 + skin), fixedRotation=True)
+    block.CreatePolygonFixture(box=(h / 2, h / 2), density=s.mass / h**2, friction=spec.mu_start)
+    block.linearVelocity = (spec.v0, 0.0)
+    if spec.profile == "tuned":
+        for key, value in TUNED_BODY_SETTINGS.items():
+            setattr(block, key, value)
+    world.Step(0.0, *ITERATIONS)
+    contacts = world.contacts
+    if len(contacts) != 1 or not contacts[0].touching:
+        raise RuntimeError(f"expected one touching plate-block contact, got {len(contacts)}")
+    contact = contacts[0]
+    on_b = 1.0 if contact.fixtureB.body.type == Box2D.b2_dynamicBody else -1.0
+    normal_y = float(contact.worldManifold.normal[1])
+    return Box2DModel(world, plate, block, on_b * np.sign(normal_y))
+
+
+def _switch_rule(spec: RunSpec) -> Callable[[float, float, float, float], float]:
+    """The rule that picks the contact's coefficient before each step (mode ``"switch"``).
+
+    The decision is `PaperLawSwitch`'s, on what Box2D will do in the step: the spring force
+    is explicit (at the position p before the step), the normal force is N and the plate's
+    velocity in the step is s, so the friction that keeps the block on the plate through
+    the step is F_need = m (s - v) / dt + k p, and the one that holds a stick from the end
+    of the step is F_hold = k p + m (s - s_prev) / dt (eq. 15's k x + m x_b'' on the step).
+
+    Returns
+    -------
+    callable
+        ``rule(p, v, s, s_prev) -> mu``: the block's position and velocity before the
+        step, the plate velocity of this step and of the last one.
+    """
+    sc = spec.scenario
+    m_dt, k = sc.mass / spec.dt, sc.stiffness
+    law = PaperLawSwitch(spec)
+
+    def predictive(p: float, v: float, s: float, s_prev: float) -> float:
+        kp = k * p
+        return law.coefficient(m_dt * (s - v) + kp, kp + m_dt * (s - s_prev))
+
+    return predictive
+
+
+class Box2DEngine(Engine):
+    """The wiper system in Box2D 2.3 (pybox2d): contact friction on a kinematic plate."""
+
+    name = "box2d"
+    package = "Box2D"
+    distribution = "box2d"
+    capabilities = Capabilities(
+        native_static_kinetic=False,
+        friction_modes=("kinetic", "static", "switch"),
+        normal_force=True,
+        stick_flag=False,
+        notes=(
+            "A 2-D engine with one friction coefficient per contact (Box2D mixes the "
+            "fixtures' as sqrt(mu_A mu_B)); mu_s != mu_k only by setting contact.friction "
+            "between steps ('switch'). Single precision throughout (mass, positions, "
+            "impulses): the plate's position is ~3e-6 x_s off x_b. The default profile "
+            "lets the island sleep, which zeroes the block's velocity on a plate slower "
+            "than 0.01 m/s. No stick flag: friction is the contact impulse / dt."
+        ),
+    )
+
+    @contextmanager
+    def _bare_loop(self, spec: RunSpec) -> Iterator[Callable[[], None]]:
+        """Bare Box2D on this adapter's model: the same model, start and plate drive as
+        `simulate`, stepped by the loop a Box2D user writes (plate velocity, spring and
+        load force, ``World.Step``); nothing is recorded, no coefficient is switched."""
+        s, dt = spec.scenario, spec.dt
+        model = build_model(spec)
+        t = np.arange(spec.steps + 1, dtype=np.float64) * dt
+        plate_v = (np.diff(s.plate_position(t)) / dt).tolist()
+
+        def loop() -> None:
+            plate, block, step = model.plate, model.block, model.world.Step
+            k, load, (vel_it, pos_it) = s.stiffness, s.load, ITERATIONS
+            for v_plate in plate_v:
+                plate.linearVelocity = (v_plate, 0.0)
+                block.ApplyForceToCenter((-k * block.position[0], -load), True)
+                step(dt, vel_it, pos_it)
+
+        yield loop
+
+    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        s, dt, every = spec.scenario, spec.dt, spec.record_every
+        model = build_model(spec)
+        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
+        steps = n_rec * every
+        t = np.arange(steps + 1, dtype=np.float64) * dt
+        plate_v = (np.diff(s.plate_position(t)) / dt).tolist()
+
+        world, plate, block = model.world, model.plate, model.block
+        step, (vel_it, pos_it) = world.Step, ITERATIONS
+        k, load = s.stiffness, s.load
+        rule = _switch_rule(spec) if spec.friction == "switch" else None
+        mu, switches = spec.mu_start, 0
+
+        rec = np.empty((6, n_rec + 1))  # x, v, x_b, v_b, friction, normal
+        rec[:, 0] = spec.x0, spec.v0, s.plate_position(0.0), s.plate_velocity(0.0), 0.0, 0.0
+        x, v, s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
+        for r in range(1, n_rec + 1):
+            for i in range((r - 1) * every, r * every):
+                s_i = plate_v[i]
+                if rule is not None:
+                    mu_next = rule(x, v, s_i, s_prev)
+                    if mu_next != mu:
+                        for contact in world.contacts:
+                            contact.friction = mu_next
+                        mu, switches = mu_next, switches + 1
+                    s_prev = s_i
+                plate.linearVelocity = (s_i, 0.0)
+                block.ApplyForceToCenter((-k * x, -load), True)
+                step(dt, vel_it, pos_it)
+                x, v = block.position[0], block.linearVelocity[0]
+            contacts = world.contacts
+            if len(contacts) != 1 or not contacts[0].touching:
+                meta["contact_lost_at"] = float(t[r * every])
+                return Trajectory.failed(s, f"contact lost at t = {t[r * every]:.6g} s", meta=meta)
+            points = contacts[0].manifold.points
+            tangent = sum(point.tangentImpulse for point in points)
+            normal = sum(point.normalImpulse for point in points)
+            rec[:, r] = (
+                x,
+                v,
+                plate.position[0],
+                plate.linearVelocity[0],
+                model.side * tangent / dt,
+                abs(normal) / dt,
+            )
+
+        # The start has no step yet: it repeats the forces of the first recorded step.
+        rec[4:, 0] = rec[4:, 1]
+        track = np.abs(rec[2] - s.plate_position(t[::every]))
+        meta["plate_tracking_error"] = float(track.max())
+        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        meta["settings"] = {
+            "velocity_iterations": vel_it,
+            "position_iterations": pos_it,
+            "warm_starting": bool(world.warmStarting),
+            "continuous_physics": bool(world.continuousPhysics),
+            "block_sleeping_allowed": bool(block.sleepingAllowed),
+        }
+        if rule is not None:
+            meta["coefficient_switches"] = switches
+        return Trajectory(
+            scenario=s,
+            t=t[::every],
+            x=rec[0].copy(),
+            v=rec[1].copy(),
+            x_b=rec[2].copy(),
+            v_b=rec[3].copy(),
+            friction=rec[4].copy(),
+            normal=rec[5].copy(),
+            meta=meta,
+        )
