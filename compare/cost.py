@@ -121,14 +121,23 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("drake-discrete", "kinetic", "tuned"): 2.71e4,
     ("drake-discrete", "static", "default"): 9.38e3,
     ("drake-discrete", "static", "tuned"): 1.76e4,
-    # Measured later the same day on the loaded machine (`measure(["box2d", "pymunk"])`),
-    # where pymunk ran at 0.4-0.6x its figures above: these are on the slow side.
-    ("box2d", "kinetic", "default"): 6.98e4,
-    ("box2d", "kinetic", "tuned"): 6.1e4,
-    ("box2d", "static", "default"): 6.12e4,
-    ("box2d", "static", "tuned"): 5.5e4,
-    ("box2d", "switch", "default"): 6.18e4,
-    ("box2d", "switch", "tuned"): 6.01e4,
+    # Measured later the same day on the loaded machine, medians of three
+    # `measure(["physx", "box2d", "pymunk"])` (each itself a median of 3), where pymunk ran
+    # at ~0.5x its figures above: these are on the slow side.
+    ("box2d", "kinetic", "default"): 7.14e4,
+    ("box2d", "kinetic", "tuned"): 8.2e4,
+    ("box2d", "static", "default"): 7.13e4,
+    ("box2d", "static", "tuned"): 6.06e4,
+    ("box2d", "switch", "default"): 8.82e4,
+    ("box2d", "switch", "tuned"): 5.1e4,
+    ("physx", "native", "default"): 2.67e4,
+    ("physx", "native", "tuned"): 2.63e4,
+    ("physx", "kinetic", "default"): 2.38e4,
+    ("physx", "kinetic", "tuned"): 2.93e4,
+    ("physx", "static", "default"): 2.38e4,
+    ("physx", "static", "tuned"): 2.41e4,
+    ("physx", "switch", "default"): 2.64e4,
+    ("physx", "switch", "tuned"): 2.07e4,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -143,6 +152,7 @@ START_SECONDS: dict[str, float] = {
     "drake-continuous": 0.0,
     "drake-discrete": 0.021,
     "box2d": 0.0,
+    "physx": 0.0012,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,

@@ -11,6 +11,7 @@ from .bullet_adapter import BulletEngine
 from .dart_adapter import DartEngine
 from .drake_adapter import DrakeContinuous, DrakeDiscrete
 from .mujoco_adapter import MujocoContact, MujocoJoint
+from .physx_adapter import PhysxEngine
 from .pymunk_adapter import PymunkEngine
 
 REGISTRY: dict[str, Engine] = {}
@@ -22,6 +23,7 @@ REGISTRY["dart"] = DartEngine()
 REGISTRY["drake-continuous"] = DrakeContinuous()
 REGISTRY["drake-discrete"] = DrakeDiscrete()
 REGISTRY["box2d"] = Box2DEngine()
+REGISTRY["physx"] = PhysxEngine()
 
 
 def get(name: str) -> Engine:

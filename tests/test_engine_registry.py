@@ -213,7 +213,7 @@ def test_run_spec_is_the_validated_run(name: str) -> None:
 
 #: The variants that time their bare engine (`Engine.bare_steps_per_second`); Drake's
 #: cost is its integrator's, not the adapter's, so it has none.
-BARE_BENCHMARKS = {"mujoco-joint", "mujoco-contact", "pymunk", "pybullet", "dart", "box2d"}
+BARE_BENCHMARKS = {"mujoco-joint", "mujoco-contact", "pymunk", "pybullet", "dart", "box2d", "physx"}
 
 
 @pytest.mark.parametrize("name", list(REGISTRY))
@@ -255,6 +255,7 @@ def test_registry_has_the_issue_variants() -> None:
         "pybullet",
         "dart",
         "box2d",
+        "physx",
     } <= set(REGISTRY)
 
 
