@@ -358,7 +358,8 @@ def _classic_law_note(spec: SuiteScenario, stops: Sequence[Event]) -> str:
         f'<p class="law">⚑ At {len(stops)} of the exact solution&#x27;s reversals (t / T_n = '
         f"{times}{more}) the force to stick lies between F_k and F_s: the paper's law "
         "(eq. 15) slides on, reversed; the classic Coulomb law, which grants μ_s at every stop "
-        "(Drake's Stribeck friction, or any velocity test), sticks. An engine with that law "
+        "(Drake's Stribeck friction, PhysX's static friction, or any velocity test), sticks. "
+        "An engine with that law "
         "departs from the reference here by the two laws' difference, not by its accuracy "
         "(drake-continuous on the stick-slip case α 3, Ω 0.4: 0.156 x_s from the paper's "
         "law, 1.0e-3 x_s from the classic one).</p>"
