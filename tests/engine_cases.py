@@ -6,6 +6,9 @@ Scenarios carry the wiper's block, spring, mu_s and load (section 5 of the paper
 from __future__ import annotations
 
 import functools
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -111,3 +114,23 @@ def first_breakaway(traj: Trajectory, rest_fraction: float) -> tuple[float, floa
     assert sliding[first], "the block never slips"
     held = np.max(np.abs(traj.friction[1:first])) if first > 1 else 0.0
     return float(traj.t[first]), float(held / traj.scenario.F_s)
+
+
+def run_in_fresh_process(variant: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """Both profiles of ``variant`` on a short stick-slip run in a new Python process
+    started in ``cwd``, with every warning shown (``-W default``): what the process printed
+    (an engine's import banner or warnings would land in a CLI's output) and, in ``cwd``,
+    whatever it wrote there."""
+    code = (
+        "from engines import REGISTRY; from reference import Scenario\n"
+        "s = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)\n"
+        "for profile in ('default', 'tuned'):\n"
+        f"    assert REGISTRY[{variant!r}].simulate(s, t_end=1e-4, dt=1e-5, profile=profile).ok\n"
+    )
+    return subprocess.run(
+        [sys.executable, "-W", "default", "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        check=False,
+    )

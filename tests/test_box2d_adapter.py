@@ -7,6 +7,8 @@ Box2D computes in float32, so "exact" below means to single-precision rounding.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from engine_cases import (
@@ -19,6 +21,7 @@ from engine_cases import (
     first_breakaway,
     max_error_xs,
     reference_kinds,
+    run_in_fresh_process,
     solution,
 )
 
@@ -165,3 +168,13 @@ def test_default_profile_sleeps_on_a_slow_plate() -> None:
     assert np.max(np.abs(slept.friction)) > 0.8 * s.F_s
     need = s.alpha * (1 - s.Omega**2)
     assert np.max(np.abs(runs["tuned"].friction)) <= need * s.F_s * (1 + 1e-5)
+
+
+def test_a_run_prints_and_writes_nothing(tmp_path: Path) -> None:
+    """In a fresh process (the engine imported there first), with every warning shown: no
+    output (the SWIG layer's import-time DeprecationWarnings are silenced), and nothing
+    written in the working directory."""
+    done = run_in_fresh_process("box2d", tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert (done.stdout, done.stderr) == ("", "")
+    assert list(tmp_path.iterdir()) == []

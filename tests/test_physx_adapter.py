@@ -8,6 +8,8 @@ below means to single-precision rounding.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from engine_cases import (
@@ -20,6 +22,7 @@ from engine_cases import (
     first_breakaway,
     max_error_xs,
     reference_kinds,
+    run_in_fresh_process,
     solution,
 )
 
@@ -218,3 +221,12 @@ def test_runs_leave_the_global_scene_config_alone(capfd: pytest.CaptureFixture[s
 def test_bad_block_shape() -> None:
     with pytest.raises(ValueError, match="block_shape must be one of"):
         PhysxEngine(block_shape="capsule")
+
+
+def test_a_run_prints_and_writes_nothing(tmp_path: Path) -> None:
+    """In a fresh process (the engine imported there first), with every warning shown: no
+    output, and nothing written in the working directory."""
+    done = run_in_fresh_process("physx", tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert (done.stdout, done.stderr) == ("", "")
+    assert list(tmp_path.iterdir()) == []
