@@ -235,8 +235,9 @@ class Box2DEngine(Engine):
         rule = _switch_rule(spec) if spec.friction == "switch" else None
         mu, switches = spec.mu_start, 0
 
-        rec = np.empty((6, n_rec + 1))  # x, v, x_b, v_b, friction, normal
-        rec[:, 0] = spec.x0, spec.v0, s.plate_position(0.0), s.plate_velocity(0.0), 0.0, 0.0
+        # One row per sample: x, v, x_b, v_b, friction, normal (the start's forces later).
+        rows = [(spec.x0, spec.v0, float(s.plate_position(0.0)), float(s.plate_velocity(0.0)))]
+        forces = [(0.0, 0.0)]
         x, v, s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
         for r in range(1, n_rec + 1):
             for i in range((r - 1) * every, r * every):
@@ -251,7 +252,10 @@ class Box2DEngine(Engine):
                 plate.linearVelocity = (s_i, 0.0)
                 block.ApplyForceToCenter((-k * x, -load), True)
                 step(dt, vel_it, pos_it)
-                x, v = block.position[0], block.linearVelocity[0]
+                x = block.position[0]
+                if rule is not None:  # the constant modes need v only where they record
+                    v = block.linearVelocity[0]
+            v = block.linearVelocity[0]
             contacts = world.contacts
             if len(contacts) != 1 or not contacts[0].touching:
                 meta["contact_lost_at"] = float(t[r * every])
@@ -259,17 +263,12 @@ class Box2DEngine(Engine):
             points = contacts[0].manifold.points
             tangent = sum(point.tangentImpulse for point in points)
             normal = sum(point.normalImpulse for point in points)
-            rec[:, r] = (
-                x,
-                v,
-                plate.position[0],
-                plate.linearVelocity[0],
-                model.side * tangent / dt,
-                abs(normal) / dt,
-            )
+            rows.append((x, v, plate.position[0], plate.linearVelocity[0]))
+            forces.append((model.side * tangent / dt, abs(normal) / dt))
 
         # The start has no step yet: it repeats the forces of the first recorded step.
-        rec[4:, 0] = rec[4:, 1]
+        forces[0] = forces[1]
+        rec = np.vstack([np.array(rows).T, np.array(forces).T])
         track = np.abs(rec[2] - s.plate_position(t[::every]))
         meta["plate_tracking_error"] = float(track.max())
         meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
