@@ -138,6 +138,15 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("physx", "static", "tuned"): 2.41e4,
     ("physx", "switch", "default"): 2.64e4,
     ("physx", "switch", "tuned"): 2.07e4,
+    # `measure(["mjx", "pymunk"])` (pymunk at ~0.5x its figures above). Not counted: the
+    # one-time compilation of each scan (~30-60 s per process and friction kind), which a
+    # suite's or a sweep's worker pays on its first mjx run of each kind.
+    ("mjx", "kinetic", "default"): 1.95e4,
+    ("mjx", "kinetic", "tuned"): 2.24e4,
+    ("mjx", "static", "default"): 2.04e4,
+    ("mjx", "static", "tuned"): 2.04e4,
+    ("mjx", "switch", "default"): 7.62e3,
+    ("mjx", "switch", "tuned"): 8.95e3,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -153,6 +162,7 @@ START_SECONDS: dict[str, float] = {
     "drake-discrete": 0.021,
     "box2d": 0.0,
     "physx": 0.0012,
+    "mjx": 0.012,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,

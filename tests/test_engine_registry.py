@@ -212,7 +212,8 @@ def test_run_spec_is_the_validated_run(name: str) -> None:
 
 
 #: The variants that time their bare engine (`Engine.bare_steps_per_second`); Drake's
-#: cost is its integrator's, not the adapter's, so it has none.
+#: cost is its integrator's, not the adapter's, and MJX's its compiled scan's, so they
+#: have none.
 BARE_BENCHMARKS = {"mujoco-joint", "mujoco-contact", "pymunk", "pybullet", "dart", "box2d", "physx"}
 
 
@@ -256,6 +257,7 @@ def test_registry_has_the_issue_variants() -> None:
         "dart",
         "box2d",
         "physx",
+        "mjx",
     } <= set(REGISTRY)
 
 

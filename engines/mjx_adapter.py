@@ -1,0 +1,325 @@
+"""MJX (MuJoCo XLA 3.17, JAX on the CPU) adapter: the ``mujoco-joint`` model stepped by JAX.
+
+The model is `MujocoJoint`'s (``engines.mujoco_adapter``: the same MJCF, servo gains,
+setpoints and initial state, so the two variants differ only in the engine that steps
+them): a heavy plate on a slide joint servoed onto x_b = A sin(omega_b t), the block a
+child body on a slide joint relative to the plate whose ``frictionloss`` is the dry
+friction bound mu N, the spring a fixed tendon on the block's absolute position. Two
+changes MJX needs, both measured to leave the C engine's trajectory as it was:
+
+- MJX has no ``pid`` gain (``put_model`` raises NotImplementedError), so the plate's
+  ``pid`` actuator (inputs position, velocity, feedforward) becomes the three actuators it
+  sums: ``position`` (kp), ``velocity`` (kv) and ``motor`` (the feedforward), fed the same
+  three control columns. Measured: the plate tracks x_b to 1.9e-7 x_s in float64 (the C
+  engine's ``pid``: ~1e-7);
+- MJX ignores ``noslip_iterations`` (it has no NoSlip solver; ``put_model`` accepts the
+  option and does nothing with it), so the tuned profile's one NoSlip sweep is dropped.
+  Measured in continuous stick (20 periods, ``static``): MJX creeps 7.04e-5 x_s with or
+  without it, exactly the C engine's creep with ``noslip_iterations = 0`` (7.04e-5, to 7
+  digits), where the C engine with its NoSlip sweep holds to 3e-18 x_s. That creep is
+  what MJX can do: the frictionloss row is a soft constraint.
+
+Stepping: `mujoco.mjx.step` inside a jitted `jax.lax.scan` over chunks of `CHUNK` steps
+(one compilation per model structure, friction kind and precision, reused by every run
+and horizon; the last chunk is padded and its extra steps dropped). Friction is the
+frictionloss constraint force on the block's joint (``qfrc_constraint``), the friction
+the step applied; the first sample repeats the first step's.
+
+Friction modes: ``"kinetic"`` and ``"static"`` keep ``dof_frictionloss``. ``"switch"``
+emulates the paper's law (eqs. 1, 15) in the scan the way ``mujoco-joint`` does: each
+step is taken with the current bound, and what it shows is handed to `PaperLawSwitch`
+on the host (`jax.pure_callback`): a stuck block whose friction saturated at mu_s N
+slips, and the step is taken again with mu_k N (the state before the step is still in
+hand: JAX's data are immutable); a sliding block that the step stopped (friction off the
+mu_k N bound) is granted the stick where the force to hold it, m x_b'' + k x, is within
+F_k, else it slides on reversed.
+
+Precision: JAX computes in float32 unless told otherwise (what a new MJX user gets, and
+the registry's). ``MjxEngine(precision="float64")`` runs the same under
+``jax.enable_x64``, for the comparison (see the adapter's tests for the measurements).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import io
+import math
+import re
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from reference import Trajectory
+
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+from .mujoco_adapter import SATURATION_TOL, MujocoJoint, _need_seen
+
+__all__ = ["CHUNK", "PRECISIONS", "MjxEngine", "mjx_xml"]
+
+#: Steps per compiled scan. 200 keeps the padding of a short run small and lets the cost
+#: table's 200- and 2000-step timings (`compare.cost.measure`) difference whole chunks;
+#: a chunk's dispatch (~1 ms) is ~10 % of its steps at ~2e4 steps/s.
+CHUNK = 200
+#: Floating-point precisions of the JAX computation.
+PRECISIONS = ("float32", "float64")
+
+#: The model MJX steps is mujoco-joint's.
+_JOINT = MujocoJoint()
+#: The host decisions of the switch runs in progress, by key (`_host_decide`). The jitted
+#: scan is compiled once and calls one module-level callback; each run registers its own
+#: law under a fresh key for its duration and removes it when it ends.
+_DECIDERS: dict[int, Callable[[Any, Any, Any, Any], Any]] = {}
+
+
+def _mjx() -> Any:
+    """The `mujoco.mjx` module, imported without the two lines it prints to stdout when
+    the optional Warp backend is absent ("Failed to import warp: ..."), which would land
+    in a CLI's output."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx
+    return mjx
+
+
+def mjx_xml(spec: RunSpec) -> str:
+    """`MujocoJoint`'s MJCF of ``spec`` with the two changes MJX needs (module docstring):
+    the ``pid`` plate actuator as position + velocity + motor actuators with its gains,
+    and no NoSlip sweep.
+
+    Raises
+    ------
+    ValueError
+        When mujoco-joint's model has no single ``pid`` actuator with kp and kv to convert
+        (its MJCF changed).
+    """
+    xml = _JOINT.xml(spec.scenario, spec.dt, spec.profile, spec.mu_start)
+    pids = re.findall(r"<pid\b[^>]*/>", xml)
+    if len(pids) != 1:
+        raise ValueError(
+            f"expected one <pid .../> plate actuator in mujoco-joint's MJCF, got {pids}"
+        )
+    gains = dict(re.findall(r'\b(kp|kv|joint)="([^"]*)"', pids[0]))
+    if set(gains) != {"kp", "kv", "joint"}:
+        raise ValueError(f"the plate's pid actuator lacks joint, kp or kv: {pids[0]}")
+    joint = gains["joint"]
+    servo = (
+        f'<position joint="{joint}" kp="{gains["kp"]}"/>'
+        f'<velocity joint="{joint}" kv="{gains["kv"]}"/>'
+        f'<motor joint="{joint}"/>'
+    )
+    return re.sub(r'\s*noslip_iterations="\d+"', "", xml.replace(pids[0], servo))
+
+
+def _precision(precision: str) -> contextlib.AbstractContextManager[Any]:
+    """The JAX precision context of a run: float64 under ``jax.enable_x64``."""
+    import jax
+
+    return jax.enable_x64(precision == "float64")
+
+
+@functools.cache
+def _scan(kind: str) -> Callable[..., Any]:
+    """The jitted chunk of steps of friction ``kind`` (``"constant"`` or ``"switch"``),
+    made once per process (JAX keys its compilations on the model's structure, the
+    shapes and the precision).
+
+    ``scan(mx, dx, controls, plate_accel, stuck, bounds, key) -> (dx, stuck, outputs)``:
+    the MJX model and data, one chunk of plate controls (rows of position, velocity,
+    feedforward) and the plate's acceleration at the end of each step, whether the block
+    starts the chunk stuck, the two frictionloss values (mu_s N, mu_k N) and, for the
+    switch, the key of the run's host decision (`_host_decide`); outputs per step are the
+    block's and the plate's positions and velocities, the friction and the stick state.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    mjx = _mjx()
+
+    def step(mx: Any, dx: Any, ctrl: Any, frictionloss: Any) -> Any:
+        mx = mx.replace(dof_frictionloss=mx.dof_frictionloss.at[1].set(frictionloss))
+        new = mjx.step(mx, dx.replace(ctrl=ctrl))
+        # Under x64 MJX returns some integer fields wider than it was given them; the
+        # scan's carry must keep its types.
+        return jax.tree.map(lambda a, b: b.astype(a.dtype), dx, new)
+
+    def outputs(dx: Any, stuck: Any) -> Any:
+        q, u = dx.qpos, dx.qvel
+        return jnp.stack([q[0] + q[1], u[0] + u[1], q[0], u[0], dx.qfrc_constraint[1]]), stuck
+
+    def constant(
+        mx: Any, dx: Any, controls: Any, plate_accel: Any, stuck: Any, bounds: Any, key: Any
+    ) -> Any:
+        def body(dx: Any, ctrl: Any) -> Any:
+            dx = step(mx, dx, ctrl, mx.dof_frictionloss[1])
+            return dx, outputs(dx, stuck)
+
+        dx, out = jax.lax.scan(body, dx, controls)
+        return dx, stuck, out
+
+    def switch(
+        mx: Any, dx: Any, controls: Any, plate_accel: Any, stuck: Any, bounds: Any, key: Any
+    ) -> Any:
+        result = jax.ShapeDtypeStruct((2,), jnp.bool_)
+
+        def ask(stuck: Any, friction: Any, x_end: Any, accel: Any) -> Any:
+            return jax.pure_callback(_host_decide, result, key, stuck, friction, x_end, accel)
+
+        def keep(stuck: Any, friction: Any, x_end: Any, accel: Any) -> Any:
+            return jnp.stack([stuck, False])
+
+        def body(carry: Any, inputs: Any) -> Any:
+            dx, stuck = carry
+            ctrl, accel = inputs
+            bound = jnp.where(stuck, bounds[0], bounds[1])
+            taken = step(mx, dx, ctrl, bound)
+            friction, x_end = taken.qfrc_constraint[1], taken.qpos[0] + taken.qpos[1]
+            # The host is asked only where the step may end a phase: a stuck block whose
+            # friction reached its bound, or a sliding one the step held off it
+            # (`_need_seen`'s saturation test); elsewhere nothing can change.
+            saturated = jnp.abs(friction) >= bound * (1 - SATURATION_TOL)
+            stuck_next, redo = jax.lax.cond(
+                stuck == saturated, ask, keep, stuck, friction, x_end, accel
+            )
+            taken = jax.lax.cond(redo, lambda: step(mx, dx, ctrl, bounds[1]), lambda: taken)
+            return (taken, stuck_next), outputs(taken, stuck_next)
+
+        (dx, stuck), out = jax.lax.scan(body, (dx, stuck), (controls, plate_accel))
+        return dx, stuck, out
+
+    return jax.jit(switch if kind == "switch" else constant)
+
+
+def _host_decide(key: Any, stuck: Any, friction: Any, x_end: Any, plate_accel: Any) -> Any:
+    """The switch's callback from the scan: the decision of the run registered as ``key``."""
+    return _DECIDERS[int(key)](stuck, friction, x_end, plate_accel)
+
+
+def _decide(spec: RunSpec) -> Callable[[Any, Any, Any, Any], Any]:
+    """The host side of the switch: `PaperLawSwitch`'s decisions on what a step showed.
+
+    ``decide(stuck, friction, x_end, plate_accel) -> [stuck_next, redo]``: a stuck block
+    whose step saturated its friction at mu_s N slips (``redo``: take the step again with
+    mu_k N); a sliding block the step stopped (friction off the mu_k N bound, `_need_seen`)
+    sticks if holding it from there, m x_b'' + k x (eq. 15), needs at most F_k.
+    A pure function of its arguments (the law's bounds are constants of the run).
+    """
+    s = spec.scenario
+    law = PaperLawSwitch(spec)
+    m, k = s.mass, s.stiffness
+
+    def decide(stuck: Any, friction: Any, x_end: Any, plate_accel: Any) -> Any:
+        f = float(friction)
+        if bool(stuck):
+            slips = law.slips(_need_seen(f, s.F_s))
+            return np.array([not slips, slips])
+        need = _need_seen(f, s.F_k)
+        hold = m * float(plate_accel) + k * float(x_end)
+        return np.array([math.isfinite(need) and law.sticks(need, hold), False])
+
+    return decide
+
+
+class MjxEngine(Engine):
+    """The ``mujoco-joint`` model in MJX (JAX on the CPU): joint dry friction.
+
+    Parameters
+    ----------
+    precision : {"float32", "float64"}
+        JAX's floating-point precision: float32 (JAX's default, the registry's) or
+        float64 (``jax.enable_x64``).
+    """
+
+    name = "mjx"
+    package = "mujoco.mjx"
+    distribution = "mujoco-mjx"
+    capabilities = Capabilities(
+        native_static_kinetic=False,
+        friction_modes=("kinetic", "static", "switch"),
+        normal_force=False,
+        stick_flag=False,
+        notes=(
+            "MuJoCo's joint frictionloss under JAX: one coefficient, mu_s != mu_k only by "
+            "switching frictionloss in the scan ('switch'). MJX has no NoSlip solver, so a "
+            "stick creeps (7e-5 x_s over 20 periods, where C MuJoCo holds exactly), and no "
+            "pid actuator (the plate servo is position + velocity + motor). float32 by "
+            "default. Each new model structure compiles first (~15-40 s)."
+        ),
+    )
+
+    def __init__(self, precision: str = "float32") -> None:
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
+        self.precision = precision
+
+    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        with _precision(self.precision):
+            return self._scan_run(spec, meta)
+
+    def _scan_run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+        import jax.numpy as jnp
+        import mujoco
+
+        mjx = _mjx()
+        s, dt, every = spec.scenario, spec.dt, spec.record_every
+        model = mujoco.MjModel.from_xml_string(mjx_xml(spec))
+        data = mujoco.MjData(model)
+        qpos0, qvel0, _ = _JOINT.initial_qpos_qvel(model, spec)
+        data.qpos[:], data.qvel[:] = qpos0, qvel0
+        mx, dx = mjx.put_model(model), mjx.put_data(model, data)
+
+        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
+        steps = n_rec * every
+        chunks = -(-steps // CHUNK)
+        controls = _JOINT.controls(s, dt, chunks * CHUNK)
+        t_end_of_step = np.arange(1, chunks * CHUNK + 1) * dt
+        plate_accel = -(s.omega_b**2) * s.plate_position(t_end_of_step)
+        dtype = jnp.float64 if self.precision == "float64" else jnp.float32
+        bounds = jnp.asarray([s.F_s, s.F_k], dtype=dtype)
+        stuck = jnp.asarray(PaperLawSwitch(spec).stuck)
+        scan = _scan("switch" if spec.friction == "switch" else "constant")
+        key = next(k for k in range(len(_DECIDERS) + 1) if k not in _DECIDERS)
+        _DECIDERS[key] = _decide(spec)
+        outs, flags = [], []
+        try:
+            for c in range(chunks):
+                rows = slice(c * CHUNK, (c + 1) * CHUNK)
+                dx, stuck, (out, flag) = scan(
+                    mx,
+                    dx,
+                    jnp.asarray(controls[rows], dtype=dtype),
+                    jnp.asarray(plate_accel[rows], dtype=dtype),
+                    stuck,
+                    bounds,
+                    jnp.asarray(key),
+                )
+                outs.append(np.asarray(out, dtype=np.float64))
+                flags.append(np.asarray(flag))
+        finally:
+            del _DECIDERS[key]
+        out = np.concatenate(outs)[:steps][every - 1 :: every].T
+        start = np.array(
+            [spec.x0, spec.v0, float(s.plate_position(0.0)), float(s.plate_velocity(0.0)), 0.0]
+        )
+        rec = np.column_stack([start, out])
+        rec[4, 0] = rec[4, 1]  # the start repeats the first recorded step's friction
+        t = np.arange(n_rec + 1, dtype=np.float64) * every * dt
+
+        track = np.abs(rec[2] - s.plate_position(t))
+        meta["plate_tracking_error"] = float(track.max())
+        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        meta["precision"] = self.precision
+        meta["chunk"] = CHUNK
+        if spec.friction == "switch":
+            held = np.concatenate(flags)[:steps]
+            meta["coefficient_switches"] = int(np.count_nonzero(np.diff(held.astype(np.int8))))
+        return Trajectory(
+            scenario=s,
+            t=t,
+            x=rec[0].copy(),
+            v=rec[1].copy(),
+            x_b=rec[2].copy(),
+            v_b=rec[3].copy(),
+            friction=rec[4].copy(),
+            meta=meta,
+        )
