@@ -6,10 +6,13 @@
 from __future__ import annotations
 
 from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
+from .box2d_adapter import Box2DEngine
 from .bullet_adapter import BulletEngine
 from .dart_adapter import DartEngine
 from .drake_adapter import DrakeContinuous, DrakeDiscrete
+from .mjx_adapter import MjxEngine
 from .mujoco_adapter import MujocoContact, MujocoJoint
+from .physx_adapter import PhysxEngine
 from .pymunk_adapter import PymunkEngine
 
 REGISTRY: dict[str, Engine] = {}
@@ -20,6 +23,9 @@ REGISTRY["pybullet"] = BulletEngine()
 REGISTRY["dart"] = DartEngine()
 REGISTRY["drake-continuous"] = DrakeContinuous()
 REGISTRY["drake-discrete"] = DrakeDiscrete()
+REGISTRY["box2d"] = Box2DEngine()
+REGISTRY["physx"] = PhysxEngine()
+REGISTRY["mjx"] = MjxEngine()
 
 
 def get(name: str) -> Engine:
