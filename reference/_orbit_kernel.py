@@ -1,17 +1,24 @@
 """Compiled core of the long-term layer: the Poincare map at the surface period.
 
-`settle` follows the motion one surface period at a time with the phase kernel
-(`reference._phase_kernel.next_transition`), records the sections (xi, xi') at
-tau0 + n T_b and asks `find_orbit` after each period whether they have settled: sections
-repeating to a tolerance, or contracting geometrically onto an orbit with a small
-extrapolated tail. Dimensionless throughout, as the phase kernel.
+`settle` follows the motion one surface period at a time
+(`reference._poincare_kernel.follow`), records the sections (xi, xi') at tau0 + n T_b and
+asks `find_orbit` after each period whether they have settled: sections repeating to a
+tolerance, or contracting geometrically onto an orbit with a small extrapolated tail.
+Once the transient has shaped up it also *shoots* (`reference._shooting_kernel.shoot`):
+Newton's method from the current section for a periodic orbit, which the motion has
+settled onto when the orbit is stable by its multipliers and the motion approaches it
+with the orbit's events. Dimensionless throughout, as the phase kernel.
 """
 
 from __future__ import annotations
 
 import math
 
-from ._phase_kernel import _TWO_PI, STICK, _jit, next_transition, slide_state
+import numpy as np
+
+from ._phase_kernel import _TWO_PI, STICK, _jit
+from ._poincare_kernel import REVERSALS, SLIPS, STICKS, follow, state_at
+from ._shooting_kernel import FOUND, shoot
 
 #: How `settle` found the orbit: not at all, sections repeating to ``tol``, or sections
 #: contracting geometrically onto it with the extrapolated remaining distance below
@@ -19,6 +26,22 @@ from ._phase_kernel import _TWO_PI, STICK, _jit, next_transition, slide_state
 NOT_SETTLED = 0
 REPEATED = 1
 CONTRACTING = 2
+SHOT = 3
+
+#: Why `settle` did not settle (its ``reason``): it did (or has not tried), shooting from
+#: the sections found no periodic orbit, only unstable ones, a stable one the motion does
+#: not approach with the orbit's events, or the events per period never fell into a
+#: pattern of at most ``max_multiple`` periods (chaos-like).
+SETTLED = 0
+NO_ORBIT = 1
+UNSTABLE = 2
+NOT_APPROACHING = 3
+NO_PATTERN = 4
+#: The first period at which `settle` shoots, and the factor between attempts: the events
+#: of a transient take a few periods to fall into their pattern, and each attempt costs
+#: ~20-30 maps of p periods, so later ones are spaced out.
+FIRST_SHOT = 3
+SHOT_SPACING = 1.5
 
 
 @_jit
@@ -97,6 +120,56 @@ def _smallest_period(sections, n, p, tol):
 
 
 @_jit
+def _pattern(stick_starts, reversals, slips, n, p):
+    """The events of the last 2p periods before section n repeat at stride p."""
+    if n < 2 * p:
+        return False
+    for j in range(p):
+        a, b = n - 1 - j, n - 1 - j - p
+        if (
+            stick_starts[a] != stick_starts[b]
+            or reversals[a] != reversals[b]
+            or slips[a] != slips[b]
+        ):
+            return False
+    return True
+
+
+@_jit
+def _try_orbit(
+    alpha, Om, eta, t_sec, p, stuck, sections, n, stick_starts, reversals, slips, tol, out
+):
+    """Shoot for an orbit of p periods from section n and decide whether the motion has
+    settled onto it: the orbit is found and stable (every multiplier inside the unit circle,
+    or on it only for a continuous stick, whose neighbours are sticking cycles too, eq. 16),
+    its events per p periods are those of the motion's last p periods, and the motion's
+    section n is closer to it than section n - p was. Returns a reason code."""
+    if shoot(alpha, Om, eta, t_sec, p, stuck, sections[n, 0], sections[n, 1], tol, out) != FOUND:
+        return NO_ORBIT
+    rho = max(math.hypot(out[4], out[5]), math.hypot(out[6], out[7]))
+    sticking = out[9] == 0.0 and out[10] == 0.0 and out[11] == 0.0 and out[0] == 1.0
+    if not (rho < 1.0 or sticking):
+        return UNSTABLE
+    q = int(out[3])
+    if n < q:
+        return NOT_APPROACHING
+    sticks = 0
+    turns = 0
+    slid = 0
+    for j in range(q):
+        sticks += stick_starts[n - 1 - j]
+        turns += reversals[n - 1 - j]
+        slid += slips[n - 1 - j]
+    if sticks != out[10] or turns != out[11] or slid != out[9]:
+        return NOT_APPROACHING
+    d_now = abs(sections[n, 0] - out[1]) + abs(sections[n, 1] - out[2])
+    d_before = abs(sections[n - q, 0] - out[1]) + abs(sections[n - q, 1] - out[2])
+    if not (d_now < d_before or d_now <= tol):
+        return NOT_APPROACHING
+    return SETTLED
+
+
+@_jit
 def settle(
     alpha,
     Om,
@@ -110,65 +183,90 @@ def settle(
     max_multiple,
     tol,
     tol_extrap,
+    tol_orbit,
     sections,
     stick_time,
     stick_starts,
     reversals,
+    slips,
+    orbit,
 ):
     """Follow the motion surface period by surface period until it settles (Poincare map).
 
     Writes the state (xi, xi') at tau0 + n T_b into ``sections[n]`` (shape (N + 1, 2)),
-    the time spent sticking during period n into ``stick_time[n]``, the number of
-    sticks begun in it into ``stick_starts[n]`` and of reversals (a slide turning into the
-    opposite slide) into ``reversals[n]``, and after each period asks `find_orbit`
-    whether the sections have settled; stops at the first orbit or after N periods.
+    the time spent sticking during period n into ``stick_time[n]``, the number of sticks
+    begun in it into ``stick_starts[n]``, of reversals (a slide turning into the opposite
+    slide) into ``reversals[n]`` and of slips into ``slips[n]``. After each period it asks
+    `find_orbit` whether the sections repeat or contract; from period `FIRST_SHOT` on, at
+    periods spaced by `SHOT_SPACING`, it shoots from the current section for an orbit of
+    one period and of the stride at which the sections come back closest, and the motion
+    has settled when `_try_orbit` accepts one (``orbit`` then holds `shoot`'s output, the
+    orbit's residual to ``tol_orbit``). Stops at the first orbit or after N periods.
     Keeps O(1) memory whatever the number of events.
 
     Returns
     -------
-    (status, n, p, start, how)
-        ``status`` 0 or ``ROOT_FAILED``; ``n`` the periods followed; the rest as
-        `find_orbit` returns them for sections 0..n.
+    (status, n, p, start, how, reason)
+        ``status`` 0 or ``ROOT_FAILED``; ``n`` the periods followed; ``p``, ``start``,
+        ``how`` as `find_orbit` returns them for sections 0..n, or ``SHOT`` with
+        ``start = n``; ``reason`` why it did not settle (``SETTLED`` when it did).
     """
     period = _TWO_PI / Om
     n_periods = stick_time.shape[0]
+    counts = np.zeros(3, np.int64)
+    next_shot = FIRST_SHOT
+    reason = NO_PATTERN
     tau_s = tau0
     for n in range(n_periods + 1):
         t_sec = tau0 + n * period
-        # state at the section, from the current phase
-        if kind == STICK:
-            ob = Om * t_sec
-            sections[n, 0] = alpha * math.sin(ob) + lam
-            sections[n, 1] = alpha * Om * math.cos(ob)
-        else:
-            sections[n, 0], sections[n, 1] = slide_state(eta, -float(kind), tau_s, xi_s, v_s, t_sec)
+        sections[n, 0], sections[n, 1] = state_at(
+            alpha, Om, eta, kind, tau_s, xi_s, v_s, lam, t_sec
+        )
         p, start, how = find_orbit(sections, stick_starts, n, max_multiple, tol, tol_extrap)
-        if how != NOT_SETTLED or n == n_periods:
-            return 0, n, p, start, how
-        t_next = t_sec + period
-        stuck = 0.0
-        starts = 0
-        turns = 0
-        t_from = t_sec
-        while True:
-            status, tau_e, k, xi, v, lm = next_transition(
-                alpha, Om, eta, kind, tau_s, xi_s, v_s, lam, from_rest, t_next
-            )
-            if status != 0:
-                return status, n, 0, -1, NOT_SETTLED
-            end = min(tau_e, t_next)
-            if kind == STICK:
-                stuck += end - t_from
-            if tau_e == math.inf:
-                break
-            from_rest = kind == STICK or k != STICK
-            if kind != STICK and k != STICK:
-                turns += 1
-            kind, tau_s, xi_s, v_s, lam = k, tau_e, xi, v, lm
-            if kind == STICK:
-                starts += 1
-            t_from = tau_e
+        if how != NOT_SETTLED:
+            return 0, n, p, start, how, SETTLED
+        if n >= next_shot or (n == n_periods and n >= 2):
+            next_shot = max(n + 1, int(SHOT_SPACING * n))
+            best, best_d = 0, math.inf
+            for q in range(2, max_multiple + 1):
+                if _pattern(stick_starts, reversals, slips, n, q):
+                    d = abs(sections[n, 0] - sections[n - q, 0]) + abs(
+                        sections[n, 1] - sections[n - q, 1]
+                    )
+                    if d < best_d:
+                        best, best_d = q, d
+            for q in (1, best):
+                if q == 0 or not _pattern(stick_starts, reversals, slips, n, q):
+                    continue
+                code = _try_orbit(
+                    alpha,
+                    Om,
+                    eta,
+                    t_sec,
+                    q,
+                    kind == STICK,
+                    sections,
+                    n,
+                    stick_starts,
+                    reversals,
+                    slips,
+                    tol_orbit,
+                    orbit,
+                )
+                if code == SETTLED:
+                    return 0, n, int(orbit[3]), n, SHOT, SETTLED
+                if reason == NO_PATTERN or code > reason:
+                    reason = code
+        if n == n_periods:
+            break
+        counts[:] = 0
+        status, kind, tau_s, xi_s, v_s, lam, from_rest, stuck, _ = follow(
+            alpha, Om, eta, kind, tau_s, xi_s, v_s, lam, from_rest, t_sec, t_sec + period, counts
+        )
+        if status != 0:
+            return status, n, 0, -1, NOT_SETTLED, reason
         stick_time[n] = stuck
-        stick_starts[n] = starts
-        reversals[n] = turns
-    return 0, n_periods, 0, -1, NOT_SETTLED
+        stick_starts[n] = counts[STICKS]
+        reversals[n] = counts[REVERSALS]
+        slips[n] = counts[SLIPS]
+    return 0, n_periods, 0, -1, NOT_SETTLED, reason

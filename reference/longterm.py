@@ -1,30 +1,50 @@
 """Long-term response: follow the motion at the surface period and find its limit cycle.
 
 The state is sampled once per surface period T_b (a Poincare section). When the section
-repeats with some period multiple p, the motion has settled onto a periodic orbit, and the
-phases inside the last p periods name the regime: continuous stick, continuous slide or
-stick-slip (paper, section 4).
+repeats with some period multiple p -- or, once the transient has shaped up, Newton's
+method from the current section finds a stable periodic orbit that the motion approaches
+(`reference.orbits`) -- the motion has settled onto it, and the phases inside its p
+periods name the regime: continuous stick, continuous slide or stick-slip (paper,
+section 4).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _orbit_kernel
+from . import _orbit_kernel, _shooting_kernel
+from .orbits import Orbit
 from .scenario import Scenario
 from .solver import initial_phase
 
-__all__ = ["REGIMES", "SETTLED_BY", "LongTerm", "classify_sections", "long_term"]
+__all__ = ["REASONS", "REGIMES", "SETTLED_BY", "LongTerm", "classify_sections", "long_term"]
 
 #: The regimes `long_term` can return.
 REGIMES = ("stick", "slide", "stick-slip", "not settled")
 
 
-#: How the orbit was established: sections repeating, or contracting onto it.
-SETTLED_BY = ("repeat", "contraction", "")
+#: How the orbit was established: sections repeating, contracting onto it, or shooting.
+SETTLED_BY = ("repeat", "contraction", "shooting", "")
+_SETTLED_BY = {
+    _orbit_kernel.REPEATED: "repeat",
+    _orbit_kernel.CONTRACTING: "contraction",
+    _orbit_kernel.SHOT: "shooting",
+    _orbit_kernel.NOT_SETTLED: "",
+}
+#: Why a motion is "not settled", by `_orbit_kernel.settle`'s reason code.
+REASONS = {
+    _orbit_kernel.NO_ORBIT: "no convergent orbit: Newton's method from the sections found "
+    "no periodic orbit of the period multiples their events repeat at",
+    _orbit_kernel.UNSTABLE: "only unstable orbits: the periodic orbits shooting found have "
+    "a Floquet multiplier outside the unit circle",
+    _orbit_kernel.NOT_APPROACHING: "not approaching: the stable orbit shooting found has "
+    "other events than the motion's last periods, or the motion is not closing in on it",
+    _orbit_kernel.NO_PATTERN: "chaos-like: the events per period never repeated at a period "
+    "multiple up to max_multiple",
+}
 
 
 @dataclass(frozen=True)
@@ -41,7 +61,7 @@ class LongTerm:
         tail, or the period at which contraction was established (-1 when not settled).
     stick_fraction : float
         Fraction of the orbit spent sticking (of the last period when not settled).
-    settled_by : {"repeat", "contraction", ""}
+    settled_by : {"repeat", "contraction", "shooting", ""}
         How the orbit was established (see `long_term`); empty when not settled.
     reversals_per_period : float
         Reversals (a slide turning into the opposite slide, eq. 15) per surface period in
@@ -50,6 +70,11 @@ class LongTerm:
     sections : ndarray, shape (n + 1, 2)
         Dimensionless state (x / x_s, x' / (x_s omega)) at t0 + n T_b, for the n periods
         followed.
+    orbit : Orbit or None
+        The periodic orbit found by shooting (``settled_by == "shooting"``), else None.
+    reason : str
+        Why the motion is "not settled" (empty otherwise, and for a classification of
+        sections recorded elsewhere, `classify_sections`).
     """
 
     regime: str
@@ -59,6 +84,8 @@ class LongTerm:
     settled_by: str
     reversals_per_period: float
     sections: NDArray[np.float64]
+    orbit: Orbit | None = None
+    reason: str = ""
 
 
 def long_term(
@@ -71,6 +98,7 @@ def long_term(
     max_multiple: int = 8,
     tol: float = 1e-9,
     tol_extrap: float = 1e-6,
+    tol_orbit: float = 1e-10,
 ) -> LongTerm:
     """Classify the long-term response from one initial state.
 
@@ -82,9 +110,18 @@ def long_term(
       distances at the orbit's phase shrink by steady ratios r < 1) and the geometric tail
       d r / (1 - r) still to go is within ``tol_extrap``. Pure slides settle this way:
       nothing damps the free oscillation but the friction's work, so they approach
-      their cycle by a few per cent a period.
+      their cycle by a few per cent a period;
+    - *shooting*: from period 3 on (then at periods spaced by a factor 1.5, and at the
+      last), once the events of the last periods repeat at stride p, Newton's method from
+      the current section finds a periodic orbit (`reference.orbits.find_orbit`) for
+      p = 1 and for the stride at which the sections come back closest; the motion has
+      settled onto it when the orbit repeats to ``tol_orbit`` when re-solved, is stable
+      by its Floquet multipliers, has the events of the motion's last p periods and the
+      current section is closer to it than the one p periods before. The period reported
+      is the orbit's smallest.
 
     The stick time inside the orbit's p periods names the regime (paper, section 4).
+    A motion that does not settle within ``max_periods`` says why (``reason``).
 
     Parameters
     ----------
@@ -95,10 +132,10 @@ def long_term(
         Surface periods to follow at most (transient included).
     max_multiple : int
         Largest period multiple p searched.
-    tol, tol_extrap : float
+    tol, tol_extrap, tol_orbit : float
         Distances |dxi| + |dxi'| in units of (1 + alpha): two sections are the same
         state within ``tol``; a contraction has settled when its tail is within
-        ``tol_extrap``.
+        ``tol_extrap``; an orbit found by shooting repeats to ``tol_orbit``.
 
     Examples
     --------
@@ -112,7 +149,7 @@ def long_term(
         raise ValueError(f"max_periods must be an integer >= 1, got {max_periods!r}")
     if isinstance(max_multiple, bool) or not (isinstance(max_multiple, int) and max_multiple >= 1):
         raise ValueError(f"max_multiple must be an integer >= 1, got {max_multiple!r}")
-    for label, value in (("tol", tol), ("tol_extrap", tol_extrap)):
+    for label, value in (("tol", tol), ("tol_extrap", tol_extrap), ("tol_orbit", tol_orbit)):
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"{label} must be a finite number > 0, got {value!r}")
     x, v = scenario.initial_state(x0, v0, t0)
@@ -121,8 +158,10 @@ def long_term(
     stick_time = np.zeros(max_periods)
     stick_starts = np.zeros(max_periods, dtype=np.int64)
     reversals = np.zeros(max_periods, dtype=np.int64)
+    slips = np.zeros(max_periods, dtype=np.int64)
+    orbit = np.zeros(_shooting_kernel.OUT_SIZE)
     scale = 1.0 + scenario.alpha
-    status, n, p, start, how = _orbit_kernel.settle(
+    status, n, p, start, how, why = _orbit_kernel.settle(
         scenario.alpha,
         scenario.Omega,
         scenario.eta,
@@ -135,16 +174,22 @@ def long_term(
         max_multiple,
         tol * scale,
         tol_extrap * scale,
+        tol_orbit * scale,
         sections,
         stick_time,
         stick_starts,
         reversals,
+        slips,
+        orbit,
     )
     if status != 0:
         raise RuntimeError(f"slide end not found while following {scenario!r}")
-    return _long_term(
-        scenario, sections[: n + 1], stick_time, stick_starts, reversals, p, start, how
-    )
+    if how == _orbit_kernel.SHOT:
+        found = Orbit.from_kernel(scenario, t0, orbit)
+        return LongTerm(found.regime, p, n, found.stick_fraction, "shooting",
+                        found.reversals_per_period, sections[: n + 1], found)  # fmt: skip
+    lt = _long_term(scenario, sections[: n + 1], stick_time, stick_starts, reversals, p, start, how)
+    return replace(lt, reason=REASONS[why]) if lt.regime == "not settled" else lt
 
 
 def classify_sections(
@@ -225,4 +270,4 @@ def _long_term(
         regime = "slide"
     else:
         regime = "stick-slip"
-    return LongTerm(regime, p, start, frac, SETTLED_BY[how - 1], turns, sections)
+    return LongTerm(regime, p, start, frac, _SETTLED_BY[how], turns, sections)
