@@ -31,8 +31,9 @@ ROOT_FAILED = 1
 NO_CONVERGENCE = 2
 NONSMOOTH = 3
 SINGULAR = 4
-#: Newton iterations at most (quadratic convergence needs ~5 from a shaped-up transient).
-MAX_ITERATIONS = 30
+#: Newton iterations at most (from a shaped-up transient it converges in 3-9; a start
+#: that needs more is not near an orbit, and a later section is tried instead).
+MAX_ITERATIONS = 15
 #: Finite-difference step in units of (1 + alpha): central differences err by ~step^2
 #: times the map's third derivative (O(1) here) and by ~1e-15 / step from the event
 #: location, both ~1e-12..1e-9 of the Jacobian.

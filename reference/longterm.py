@@ -42,8 +42,8 @@ REASONS = {
     "a Floquet multiplier outside the unit circle",
     _orbit_kernel.NOT_APPROACHING: "not approaching: the stable orbit shooting found has "
     "other events than the motion's last periods, or the motion is not closing in on it",
-    _orbit_kernel.NO_PATTERN: "chaos-like: the events per period never repeated at a period "
-    "multiple up to max_multiple",
+    _orbit_kernel.NO_PATTERN: "chaos-like, or too short a run: the events per period never "
+    "repeated at a period multiple up to max_multiple",
 }
 
 
