@@ -139,9 +139,13 @@ def _rows(*specs: tuple[int, int, int, str, str]) -> pd.DataFrame:
                 "i_alpha": j,
                 "Omega": 1.0,
                 "alpha": 1.0,
+                "eta": 0.5,
                 "region": reg,
                 "state": state,
                 "regime": regime,
+                "period_multiple": 1,
+                "reversals_per_period": 2.0,
+                "settled_after": 1,
             }
             for i, j, reg, state, regime in specs
         ]

@@ -4,6 +4,17 @@ Beside each cell stands its analytic region of the paper's Fig. 4 (eqs. 9 and 22
 `reference.maps.region`), and `cell_verdicts` says whether the simulated regimes agree:
 region 1 never settles into sliding, region 2 never into sticking, region 3 into neither,
 region 4 into either (and is *bistable* where both are reached from different starts).
+
+Beside it stands the exact partition (`reference.partition`): steady sticking is
+possible below f0 (eq. 9, exact), and sliding where the symmetric cycle is a possible
+motion (eqs. 20-21 *and* no zero of the relative velocity inside a half period,
+certified) or where a start settled onto another sliding orbit (found by shooting or by
+its sections repeating: the 6-reversal slides next to odd 1/Omega). A cell *contradicts
+the paper* when a settled regime is one its region rules out, or when the region promises
+sliding (2 or 4) and no sliding orbit is possible; it *contradicts the exact partition*
+when a start sticks for good above f0, or when the exact solver started on the closed-form
+cycle does not stay on it where it was certified a possible motion (or stays where it was
+certified not to be) -- a self-consistency check that must find nothing.
 `engine_agreement` sets an engine's rows beside the reference's, state by state.
 """
 
@@ -13,12 +24,22 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
-from reference import REFERENCE
+from reference import REFERENCE, Scenario
+from reference.maps import f0
+from reference.partition import symmetric_cycle_check
 
 from .cells import LABELS, SETTLED
 
-__all__ = ["FORBIDDEN", "cell_verdicts", "confusion", "engine_agreement", "summarize_atlas"]
+__all__ = [
+    "FORBIDDEN",
+    "cell_verdicts",
+    "confusion",
+    "engine_agreement",
+    "exact_region",
+    "summarize_atlas",
+]
 
 #: Regimes region r's analytic cycles rule out (Fig. 4): no steady sliding in region 1,
 #: no steady sticking in region 2, neither in region 3.
@@ -40,7 +61,11 @@ def cell_verdicts(rows: pd.DataFrame) -> pd.DataFrame:
     ``settled`` (states that settled), ``failed``, ``bistable`` (both steady sticking
     and steady sliding reached), and ``verdict``: ``"contradicts"`` when a settled
     regime is one the region rules out (`FORBIDDEN`), ``"undecided"`` when no state
-    settled, else ``"agrees"``.
+    settled, else ``"agrees"``. The exact partition beside it (module docstring):
+    ``sticking_possible`` (eq. 9), ``cycle_eq21`` (eqs. 20-21 hold), ``cycle_possible``
+    (and certified a possible motion), ``sliding_possible`` (that, or a start settled
+    into a slide), ``exact_region`` (1-4 as Fig. 4's, from these), ``contradicts_paper``
+    and ``contradicts_exact``.
     """
     if rows.empty:
         raise ValueError("rows must hold at least one atlas row, got an empty table")
@@ -72,7 +97,46 @@ def cell_verdicts(rows: pd.DataFrame) -> pd.DataFrame:
     cells["verdict"] = np.select(
         [clash, cells["settled"].to_numpy() == 0], ["contradicts", "undecided"], "agrees"
     )
+    cells = _exact_partition(cells, rows)
     return cells.drop(columns=[f"_{name}" for name in SETTLED])
+
+
+def exact_region(sticking: NDArray[np.bool_], sliding: NDArray[np.bool_]) -> NDArray[np.int8]:
+    """Regions numbered as Fig. 4's: 1 sticking only, 2 sliding only, 3 neither, 4 both."""
+    return np.select([sticking & sliding, sticking, sliding], [4, 1, 2], 3).astype(np.int8)
+
+
+def _exact_partition(cells: pd.DataFrame, rows: pd.DataFrame) -> pd.DataFrame:
+    """Add the exact partition's columns to `cell_verdicts`' cells (see its docstring)."""
+    eta = float(rows["eta"].iloc[0]) if "eta" in rows else float("nan")
+    checks = {}
+    for omega, alpha in cells[["Omega", "alpha"]].drop_duplicates().itertuples(index=False):
+        s = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=eta)
+        checks[omega, alpha] = symmetric_cycle_check(s)
+    keys = list(zip(cells["Omega"], cells["alpha"], strict=True))
+    cells["sticking_possible"] = cells["alpha"].to_numpy() < f0(cells["Omega"].to_numpy())
+    cells["cycle_eq21"] = [checks[k].holds_eq21 for k in keys]
+    cells["cycle_possible"] = [checks[k].possible for k in keys]
+    cells["sliding_possible"] = cells["cycle_possible"] | cells["_slide"]
+    cells["exact_region"] = exact_region(
+        cells["sticking_possible"].to_numpy(), cells["sliding_possible"].to_numpy()
+    )
+    promised = cells["region"].isin([2, 4]) & ~cells["sliding_possible"]
+    cells["contradicts_paper"] = (cells["verdict"] == "contradicts") | promised
+    # the self-consistency of the exact partition with the exact solver's rows
+    on_cycle = rows[(rows["state"] == "cycle") & (rows["source"] == REFERENCE)]
+    stayed = on_cycle.assign(
+        _stayed=(on_cycle["regime"] == "slide")
+        & (on_cycle["period_multiple"] == 1)
+        & (on_cycle["reversals_per_period"] == 2.0)
+        & (on_cycle["settled_after"] == 0)
+    )[[*CELL, "_stayed"]]
+    cells = cells.merge(stayed, on=CELL, how="left")
+    checked = cells["_stayed"].notna()
+    cycle_clash = checked & (cells["_stayed"].astype(bool) != cells["cycle_possible"])
+    stick_clash = cells["_stick"] & ~cells["sticking_possible"]
+    cells["contradicts_exact"] = cycle_clash | stick_clash
+    return cells.drop(columns=["_stayed"])
 
 
 def engine_agreement(rows: pd.DataFrame) -> pd.DataFrame:
@@ -120,6 +184,13 @@ def summarize_atlas(rows: pd.DataFrame) -> dict[str, Any]:
             "regimes": counts(mine["regime"]),
             "regions": counts(one["region"]),
             "verdicts": counts(one["verdict"]),
+            "exact_regions": counts(one["exact_region"]),
+            "cycle_not_a_motion": int((one["cycle_eq21"] & ~one["cycle_possible"]).sum()),
+            "contradicts_paper": int(one["contradicts_paper"].sum()),
+            "contradicts_paper_no_sliding": int(
+                (one["region"].isin([2, 4]) & ~one["sliding_possible"]).sum()
+            ),
+            "contradicts_exact": int(one["contradicts_exact"].sum()),
             "bistable_cells_by_region": counts(one.loc[one["bistable"], "region"]),
             "median_seconds_per_cell": float(wall.median()),
         }
