@@ -71,7 +71,12 @@ class SlidingCycle:
     @classmethod
     def of(cls, scenario: Scenario) -> SlidingCycle:
         """The cycle of ``scenario``'s dimensionless groups."""
-        alpha, Om, eta = scenario.alpha, scenario.Omega, scenario.eta
+        return cls.from_groups(alpha=scenario.alpha, Omega=scenario.Omega, eta=scenario.eta)
+
+    @classmethod
+    def from_groups(cls, *, alpha: float, Omega: float, eta: float) -> SlidingCycle:
+        """The cycle of the dimensionless groups alpha, Omega, eta."""
+        Om = Omega
         k = _k(Om)
         cos_phi = -eta * k / (alpha * Om) if alpha > 0 else math.inf
         if not abs(cos_phi) <= 1.0:

@@ -31,7 +31,7 @@ from .cycles import SlidingCycle
 from .maps import f0
 from .scenario import Scenario
 
-__all__ = ["CycleCheck", "steady_sticking_possible", "symmetric_cycle_check"]
+__all__ = ["CycleCheck", "cycle_check", "steady_sticking_possible", "symmetric_cycle_check"]
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,13 @@ class CycleCheck:
 
 
 def symmetric_cycle_check(scenario: Scenario) -> CycleCheck:
-    """Certify the symmetric sliding cycle of ``scenario`` as a possible motion (or not).
+    """Certify the symmetric sliding cycle of ``scenario`` as a possible motion (or not):
+    `cycle_check` of its dimensionless groups."""
+    return cycle_check(alpha=scenario.alpha, Omega=scenario.Omega, eta=scenario.eta)
+
+
+def cycle_check(*, alpha: float, Omega: float, eta: float) -> CycleCheck:
+    """Certify the symmetric sliding cycle of (alpha, Omega, eta) as a possible motion.
 
     On the first half period (eq. 19, friction +F_k, relative velocity u < 0) the cycle
     starts at relative rest at tau' = 0 and ends at the next reversal, tau' = pi / Omega,
@@ -66,10 +72,10 @@ def symmetric_cycle_check(scenario: Scenario) -> CycleCheck:
     there: u rises monotonically to its zero at the reversal). The second half period is
     the mirror image (eq. 18), so one half suffices.
     """
-    cycle = SlidingCycle.of(scenario)
+    cycle = SlidingCycle.from_groups(alpha=alpha, Omega=Omega, eta=eta)
     if not cycle.exists:
         return CycleCheck(False, False, math.nan)
-    alpha, Om, eta = scenario.alpha, scenario.Omega, scenario.eta
+    Om = Omega
     _, v_start = cycle.state(0.0)
     half = cycle.half_period
     tau_s = cycle.phi / Om  # the plate's phase Omega tau = phi at the cycle's start
@@ -80,7 +86,10 @@ def symmetric_cycle_check(scenario: Scenario) -> CycleCheck:
         alpha, Om, eta, 1.0, tau_s, 0.0, float(v_start), True, tau_s + half - delta
     )
     if status != 0:
-        raise RuntimeError(f"slide end not found on the symmetric cycle of {scenario!r}")
+        raise RuntimeError(
+            f"slide end not found on the symmetric cycle of alpha={alpha!r}, "
+            f"Omega={Omega!r}, eta={eta!r}"
+        )
     if tau_e == math.inf:
         return CycleCheck(True, True, half)
     return CycleCheck(True, False, tau_e - tau_s)

@@ -26,9 +26,9 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from reference import REFERENCE, Scenario
-from reference.maps import f0
-from reference.partition import symmetric_cycle_check
+from reference import REFERENCE
+from reference.maps import f0, g0
+from reference.partition import CycleCheck, cycle_check
 
 from .cells import LABELS, SETTLED
 
@@ -109,11 +109,12 @@ def exact_region(sticking: NDArray[np.bool_], sliding: NDArray[np.bool_]) -> NDA
 def _exact_partition(cells: pd.DataFrame, rows: pd.DataFrame) -> pd.DataFrame:
     """Add the exact partition's columns to `cell_verdicts`' cells (see its docstring)."""
     eta = float(rows["eta"].iloc[0]) if "eta" in rows else float("nan")
-    checks = {}
-    for omega, alpha in cells[["Omega", "alpha"]].drop_duplicates().itertuples(index=False):
-        s = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=eta)
-        checks[omega, alpha] = symmetric_cycle_check(s)
     keys = list(zip(cells["Omega"], cells["alpha"], strict=True))
+    below_g0 = CycleCheck(False, False, float("nan"))  # eq. 22 fails, so eqs. 20-21 do
+    above = cells["alpha"].to_numpy() >= g0(Omega=cells["Omega"].to_numpy(), eta=eta)
+    checks = {key: below_g0 for key in keys}
+    for key in {k for k, up in zip(keys, above, strict=True) if up}:
+        checks[key] = cycle_check(alpha=key[1], Omega=key[0], eta=eta)
     cells["sticking_possible"] = cells["alpha"].to_numpy() < f0(cells["Omega"].to_numpy())
     cells["cycle_eq21"] = [checks[k].holds_eq21 for k in keys]
     cells["cycle_possible"] = [checks[k].possible for k in keys]

@@ -2,7 +2,10 @@
 
 Drawn with matplotlib's Agg canvas (no display, no pyplot state) and written as PNG files.
 Both figures draw f0 (eq. 9: steady sticking possible below it) and g0 (eq. 22: the
-symmetric sliding cycle possible above it) over the grid's cells.
+symmetric sliding cycle possible above it) over the grid's cells; the regime map adds the
+exact partition's boundary (`reference.partition`: where the symmetric cycle is a
+possible motion, certified) and marks the cells that contradict the paper or the exact
+partition (`compare.atlas.analysis.cell_verdicts`).
 """
 
 from __future__ import annotations
@@ -70,11 +73,24 @@ def _curves(ax: Axes, eta: float, omega: Axis, alpha: Axis) -> None:
     ax.set_ylabel("alpha = A / x_s")
 
 
+def _exact_boundary(ax: Axes, cells: pd.DataFrame, omega: Axis, alpha: Axis) -> None:
+    """The edge of the cells where the symmetric cycle is a possible motion (certified)."""
+    image = _grid(cells.assign(_c=cells["cycle_possible"].astype(float)), "_c", omega, alpha)
+    if omega.count < 2 or alpha.count < 2 or not (0 < np.nansum(image) < image.size):
+        return
+    ax.contour(omega.values(), alpha.values(), image, levels=[0.5], colors="#c0392b",
+               linewidths=1.2, linestyles="--")  # fmt: skip
+    ax.plot([], [], "--", color="#c0392b", lw=1.2,
+            label="exact: edge of the symmetric cycle as a possible motion")  # fmt: skip
+
+
 def regime_figure(
     cells: pd.DataFrame, eta: float, omega: Axis, alpha: Axis, title: str, path: Path
 ) -> Path:
-    """Each cell coloured by the regimes its initial states settled into, contradictions
-    of the analytic region crossed out, f0 and g0 drawn over it; written to ``path``."""
+    """Each cell coloured by the regimes its initial states settled into, the cells that
+    contradict the paper crossed out (and any that contradicts the exact partition
+    ringed), f0, g0 and the exact boundary of the symmetric cycle as a possible motion
+    drawn over it; written to ``path``."""
     names = list(OUTCOMES)
     codes = cells.assign(_code=cells["reached"].map({n: k for k, n in enumerate(names)}))
     image = _grid(codes, "_code", omega, alpha)
@@ -83,9 +99,13 @@ def regime_figure(
     cmap = ListedColormap(list(OUTCOMES.values()))
     norm = BoundaryNorm(np.arange(len(names) + 1) - 0.5, len(names))
     ax.pcolormesh(_edges(omega), _edges(alpha), image, cmap=cmap, norm=norm)
-    bad = cells[cells["verdict"] == "contradicts"]
-    if len(bad):
-        ax.plot(bad["Omega"], bad["alpha"], "kx", ms=4, label="contradicts the region")
+    marks = (("contradicts_paper", "kx", "contradicts the paper"),
+             ("contradicts_exact", "ro", "contradicts the exact partition"))  # fmt: skip
+    for column, style, label in marks:
+        bad = cells[cells[column].astype(bool)]
+        if len(bad):
+            ax.plot(bad["Omega"], bad["alpha"], style, ms=4, mfc="none", label=label)
+    _exact_boundary(ax, cells, omega, alpha)
     _curves(ax, eta, omega, alpha)
     present = [n for n in names if (cells["reached"] == n).any()]
     handles = [Patch(color=OUTCOMES[n], label=OUTCOME_LABELS.get(n, n)) for n in present]
