@@ -34,6 +34,8 @@ SINGULAR = 4
 #: Newton iterations at most (from a shaped-up transient it converges in 3-9; a start
 #: that needs more is not near an orbit, and a later section is tried instead).
 MAX_ITERATIONS = 15
+#: Halvings of a Newton step that does not decrease the residual, at most.
+BACKTRACKS = 8
 #: Finite-difference step in units of (1 + alpha): central differences err by ~step^2
 #: times the map's third derivative (O(1) here) and by ~1e-15 / step from the event
 #: location, both ~1e-12..1e-9 of the Jacobian.
@@ -181,7 +183,7 @@ def shoot(alpha, Om, eta, tau0, p, stuck, xi, v, tol, out):
             break
         # backtracking: halve the step until the residual decreases
         accepted = False
-        for _ in range(8):
+        for _ in range(BACKTRACKS):
             x1, v1 = xi + d0, (plate_v if stuck else v + d1)
             status, st, xt, vt, stt, mt = _map(alpha, Om, eta, tau0, p, stuck, x1, v1, trial)
             if status != 0:
