@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib import rc_context
 from matplotlib.axes import Axes
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.figure import Figure
@@ -73,14 +74,39 @@ def _curves(ax: Axes, eta: float, omega: Axis, alpha: Axis) -> None:
     ax.set_ylabel("alpha = A / x_s")
 
 
+def _outline(
+    ax: Axes,
+    cells: pd.DataFrame,
+    column: str,
+    omega: Axis,
+    alpha: Axis,
+    colour: str,
+    hatch: str,
+    label: str,
+) -> None:
+    """Hatch the cells where the boolean ``column`` holds (isolated cells as markers)."""
+    mask = cells[column].astype(bool)
+    if not mask.any():
+        return
+    if omega.count < 2 or alpha.count < 2:
+        ax.plot(cells.loc[mask, "Omega"], cells.loc[mask, "alpha"], colour + "x", ms=5,
+                label=label)  # fmt: skip
+        return
+    image = _grid(cells.assign(_m=mask.astype(float)), "_m", omega, alpha)
+    with rc_context({"hatch.color": colour, "hatch.linewidth": 0.6}):
+        ax.contourf(omega.values(), alpha.values(), image, levels=[0.5, 1.5], colors="none",
+                    hatches=[hatch])  # fmt: skip
+    ax.fill([], [], facecolor="none", edgecolor=colour, hatch=hatch, lw=0, label=label)
+
+
 def _exact_boundary(ax: Axes, cells: pd.DataFrame, omega: Axis, alpha: Axis) -> None:
     """The edge of the cells where the symmetric cycle is a possible motion (certified)."""
     image = _grid(cells.assign(_c=cells["cycle_possible"].astype(float)), "_c", omega, alpha)
     if omega.count < 2 or alpha.count < 2 or not (0 < np.nansum(image) < image.size):
         return
     ax.contour(omega.values(), alpha.values(), image, levels=[0.5], colors="#c0392b",
-               linewidths=1.2, linestyles="--")  # fmt: skip
-    ax.plot([], [], "--", color="#c0392b", lw=1.2,
+               linewidths=1.6, linestyles="--", zorder=5)  # fmt: skip
+    ax.plot([], [], "--", color="#c0392b", lw=1.6,
             label="exact: edge of the symmetric cycle as a possible motion")  # fmt: skip
 
 
@@ -99,12 +125,9 @@ def regime_figure(
     cmap = ListedColormap(list(OUTCOMES.values()))
     norm = BoundaryNorm(np.arange(len(names) + 1) - 0.5, len(names))
     ax.pcolormesh(_edges(omega), _edges(alpha), image, cmap=cmap, norm=norm)
-    marks = (("contradicts_paper", "kx", "contradicts the paper"),
-             ("contradicts_exact", "ro", "contradicts the exact partition"))  # fmt: skip
-    for column, style, label in marks:
-        bad = cells[cells[column].astype(bool)]
-        if len(bad):
-            ax.plot(bad["Omega"], bad["alpha"], style, ms=4, mfc="none", label=label)
+    _outline(ax, cells, "contradicts_paper", omega, alpha, "k", "xxxx", "contradicts the paper")
+    _outline(ax, cells, "contradicts_exact", omega, alpha, "r", "oo",
+             "contradicts the exact partition")  # fmt: skip
     _exact_boundary(ax, cells, omega, alpha)
     _curves(ax, eta, omega, alpha)
     present = [n for n in names if (cells["reached"] == n).any()]
