@@ -427,12 +427,13 @@ def test_resume_recomputes_an_unreadable_task_file(tmp_path):
 @pytest.mark.parametrize("log", [False, True])
 def test_the_regime_figure_draws_at_the_grid_bounds(tmp_path, log):
     """The widest grids the axes accept draw (a linear one puts cells at negative Omega
-    edges, a log one spans twelve decades)."""
+    edges, a log one spans twelve decades), with a hatched cell and the exact edge."""
     omega = Axis("Omega", 1e-6, 1e6, 3, log=log)
     alpha = Axis("alpha", 1e-3, 1e8, 3, log=log)
     cells = pd.DataFrame(
         [{"i_omega": i, "i_alpha": j, "Omega": o, "alpha": a, "reached": "stick",
-          "verdict": "agrees"}
+          "verdict": "agrees", "contradicts_paper": i == j == 0, "contradicts_exact": False,
+          "cycle_possible": j == 2}
          for i, o in enumerate(omega.values()) for j, a in enumerate(alpha.values())]
     )  # fmt: skip
     path = regime_figure(cells, 0.85, omega, alpha, "bounds", tmp_path / "atlas.png")
