@@ -201,7 +201,9 @@ def settle(
     periods spaced by `SHOT_SPACING`, it shoots from the current section for an orbit of
     one period and of the stride at which the sections come back closest, and the motion
     has settled when `_try_orbit` accepts one (``orbit`` then holds `shoot`'s output, the
-    orbit's residual to ``tol_orbit``). Stops at the first orbit or after N periods.
+    orbit's residual to ``tol_orbit``). Stops at the first orbit or after N periods. Sections
+    that settled by repeating or contracting are shot from too, so that ``orbit`` holds
+    their orbit (its slot 3, the period, is 0 where Newton's method found none).
     Keeps O(1) memory whatever the number of events.
 
     Returns
@@ -224,6 +226,12 @@ def settle(
         )
         p, start, how = find_orbit(sections, stick_starts, n, max_multiple, tol, tol_extrap)
         if how != NOT_SETTLED:
+            # the orbit the sections settled onto, by shooting from the last: its
+            # multipliers, and its smallest period (a contraction seen at a stride p > 1
+            # may be a spiral onto an orbit of one period)
+            if shoot(alpha, Om, eta, t_sec, p, kind == STICK, sections[n, 0], sections[n, 1],
+                     tol_orbit, orbit) != FOUND:  # fmt: skip
+                orbit[3] = 0.0
             return 0, n, p, start, how, SETTLED
         if n >= next_shot or (n == n_periods and n >= 2):
             next_shot = max(n + 1, int(SHOT_SPACING * n))

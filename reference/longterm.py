@@ -71,7 +71,9 @@ class LongTerm:
         Dimensionless state (x / x_s, x' / (x_s omega)) at t0 + n T_b, for the n periods
         followed.
     orbit : Orbit or None
-        The periodic orbit found by shooting (``settled_by == "shooting"``), else None.
+        The periodic orbit the motion settled onto, found by shooting (from the last
+        section when the sections repeated or contracted), with its Floquet multipliers;
+        None when not settled (and for `classify_sections`).
     reason : str
         Why the motion is "not settled" (empty otherwise, and for a classification of
         sections recorded elsewhere, `classify_sections`).
@@ -184,12 +186,23 @@ def long_term(
     )
     if status != 0:
         raise RuntimeError(f"slide end not found while following {scenario!r}")
+    if how == _orbit_kernel.NOT_SETTLED:
+        lt = _long_term(
+            scenario, sections[: n + 1], stick_time, stick_starts, reversals, 0, -1, how
+        )
+        return replace(lt, reason=REASONS[why])
+    found = None
+    if orbit[3] > 0:  # the orbit through section n, at t0 + n T_b
+        found = Orbit.from_kernel(scenario, t0 + n * scenario.period_b, orbit)
     if how == _orbit_kernel.SHOT:
-        found = Orbit.from_kernel(scenario, t0, orbit)
+        assert found is not None
         return LongTerm(found.regime, p, n, found.stick_fraction, "shooting",
                         found.reversals_per_period, sections[: n + 1], found)  # fmt: skip
     lt = _long_term(scenario, sections[: n + 1], stick_time, stick_starts, reversals, p, start, how)
-    return replace(lt, reason=REASONS[why]) if lt.regime == "not settled" else lt
+    if found is not None and found.period_multiple < lt.period_multiple:
+        # a spiral seen at a stride p > 1 onto an orbit of fewer periods
+        return replace(lt, period_multiple=found.period_multiple, orbit=found)
+    return replace(lt, orbit=found)
 
 
 def classify_sections(

@@ -62,17 +62,17 @@ def test_the_motion_settles_onto_the_orbit_found(alpha, Omega, eta, regime, turn
 
 @pytest.mark.parametrize(("alpha", "Omega", "eta", "regime", "turns"), SETTLING)
 def test_an_orbit_repeats_when_solved_again(alpha, Omega, eta, regime, turns):
-    """The orbit's section, solved exactly over p periods with the public solver, comes
-    back to itself to 1e-10 (1 + alpha), with the orbit's events."""
+    """The orbit `long_term` settled onto (through its last section, at t0), solved
+    exactly over p periods with the public solver from t0, comes back to itself to
+    1e-10 (1 + alpha), with the orbit's events."""
     s = _scenario(alpha, Omega, eta)
     lt = long_term(s)
-    orbit = lt.orbit or find_orbit(
-        s, x0=lt.sections[-1][0] * s.x_s, v0=lt.sections[-1][1] * s.x_s * s.omega_n
-    )
-    assert orbit is not None
+    orbit = lt.orbit  # every settled state carries its orbit, however it settled
+    assert orbit is not None and orbit.stable
+    assert abs(orbit.t0 - (len(lt.sections) - 1) * s.period_b) <= 1e-12 * orbit.t0
     x0, v0 = orbit.initial_state()
-    end = orbit.period_multiple * s.period_b
-    sol = solve(s, end, x0=x0, v0=v0)
+    end = orbit.t0 + orbit.period_multiple * s.period_b
+    sol = solve(s, end, x0=x0, v0=v0, t0=orbit.t0)
     np.testing.assert_allclose(_section(sol, end), [orbit.xi, orbit.v], atol=1e-10 * (1 + alpha))
     assert {k: sol.count(k) for k in ("slip", "stick", "reversal")} == orbit.events
 
