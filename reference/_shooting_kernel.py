@@ -25,7 +25,7 @@ import numpy as np
 from ._phase_kernel import _jit
 from ._poincare_kernel import STICKS, poincare
 
-#: Outcomes of `shoot`.
+#: Outcomes of `shoot` (its own codes, not the phase kernel's statuses).
 FOUND = 0
 ROOT_FAILED = 1
 NO_CONVERGENCE = 2
@@ -52,12 +52,14 @@ OUT_SIZE = 16
 
 @_jit
 def _map(alpha, Om, eta, tau0, p, stuck, xi, v, counts):
+    """P^p of (stuck, xi, v) at tau0 (`poincare`), with ``counts`` reset to its events."""
     counts[:] = 0
     return poincare(alpha, Om, eta, tau0, p, stuck, xi, v, counts)
 
 
 @_jit
 def _same(a, b):
+    """The two event counters hold the same counts."""
     return a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
 
 
