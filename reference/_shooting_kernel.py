@@ -34,6 +34,11 @@ SINGULAR = 4
 #: Newton iterations at most (from a shaped-up transient it converges in 3-9; a start
 #: that needs more is not near an orbit, and a later section is tried instead).
 MAX_ITERATIONS = 15
+#: After this many iterations a residual still above ``STALL (1 + alpha)`` is no quadratic
+#: convergence onto an orbit: Newton's method stops (the further iterations cost ~5 maps
+#: of p periods each, and a later section is tried instead).
+STALL_ITERATIONS = 8
+STALL = 1e-6
 #: Halvings of a Newton step that does not decrease the residual, at most.
 BACKTRACKS = 8
 #: Finite-difference step in units of (1 + alpha): central differences err by ~step^2
@@ -162,6 +167,8 @@ def shoot(alpha, Om, eta, tau0, p, stuck, xi, v, tol, out):
         v = plate_v
     res = abs(xe - xi) + abs(ve - v)
     while res > NEWTON_TOL * scale and it < MAX_ITERATIONS:
+        if it >= STALL_ITERATIONS and res > STALL * scale:
+            break
         it += 1
         if not _jacobian(alpha, Om, eta, tau0, p, stuck, xi, v, counts, h, jac):
             return NONSMOOTH
