@@ -6,7 +6,7 @@ import pytest
 
 from reference import Scenario, solve
 from reference.cycles import SlidingCycle
-from reference.longterm import long_term
+from reference.longterm import classify_sections, long_term
 from reference.maps import g0
 
 
@@ -97,29 +97,39 @@ def _cycle_section(s: Scenario) -> tuple[float, float]:
     return float(xi), float(v)
 
 
-def test_long_term_slide_repeats_on_the_closed_form_cycle():
-    s = Scenario.from_dimensionless(alpha=8.0, Omega=0.6, eta=0.5)
-    lt = long_term(s, max_periods=400, tol_extrap=1e-300)  # repeats only
-    assert (lt.regime, lt.settled_by) == ("slide", "repeat")
-    assert lt.reversals_per_period == 2.0  # one per half period (eqs. 18-21)
-    xi, v = _cycle_section(s)
-    # 1e-7: sections are declared equal at tol 1e-9 (1 + alpha) per period of a geometric
-    # approach; the distance left to the cycle is a small multiple of that
-    assert abs(lt.sections[-1, 0] - xi) < 1e-7
-    assert abs(lt.sections[-1, 1] - v) < 1e-7
-
-
-def test_long_term_contraction_stops_within_its_tail_bound_of_the_cycle():
-    """The default stops earlier, once the geometric tail is within tol_extrap (1 + alpha):
-    the last section is then that close to the closed-form cycle (a factor 2 for the
-    ratio estimated from three distances)."""
+def test_long_term_slide_settles_onto_the_closed_form_cycle():
+    """Region 2 from rest: shooting finds the orbit the slide approaches, and it is the
+    closed-form cycle of eqs. 18-21 (one reversal per half period) to 1e-10 (1 + alpha),
+    the residual its exact re-solve is held to."""
     s = Scenario.from_dimensionless(alpha=8.0, Omega=0.6, eta=0.5)
     lt = long_term(s, max_periods=400)
-    repeat = long_term(s, max_periods=400, tol_extrap=1e-300)
+    assert (lt.regime, lt.settled_by, lt.period_multiple) == ("slide", "shooting", 1)
+    assert lt.reversals_per_period == 2.0  # one per half period (eqs. 18-21)
+    assert lt.orbit is not None and lt.orbit.stable
+    xi, v = _cycle_section(s)  # the orbit's section is at a whole number of periods
+    assert abs(lt.orbit.xi - xi) + abs(lt.orbit.v - v) < 1e-10 * (1 + s.alpha)
+
+
+def test_contraction_stops_within_its_tail_bound_of_the_cycle():
+    """The section tests alone (`classify_sections`, as for an engine's run) on the exact
+    sections of the slide from rest: it settles by contraction once the geometric tail is
+    within tol_extrap (1 + alpha), and the last section is then that close to the
+    closed-form cycle (a factor 2 for the ratio estimated from three distances)."""
+    s = Scenario.from_dimensionless(alpha=8.0, Omega=0.6, eta=0.5)
+    n = 400
+    times = s.period_b * np.arange(n + 1)
+    traj = solve(s, times[-1]).sample(times)
+    sections = np.column_stack([traj.x / s.x_s, traj.v / (s.x_s * s.omega_n)])
+    never = np.zeros(n)
+
+    def classify(k):  # the sections 0..k, as a run of k periods would record them
+        return classify_sections(s, sections[: k + 1], never[:k], never[:k].astype(int))
+
+    first = next(k for k in range(3, n + 1) if classify(k).regime != "not settled")
+    lt = classify(first)
     assert (lt.regime, lt.settled_by, lt.period_multiple) == ("slide", "contraction", 1)
-    assert lt.settled_after < repeat.settled_after
     xi, v = _cycle_section(s)
-    gap = abs(lt.sections[-1, 0] - xi) + abs(lt.sections[-1, 1] - v)
+    gap = abs(sections[first, 0] - xi) + abs(sections[first, 1] - v)
     assert gap <= 2 * 1e-6 * (1 + s.alpha)
 
 
