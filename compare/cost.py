@@ -189,11 +189,12 @@ SCENARIO_SECONDS = 0.7
 
 #: Compute seconds of the exact reference per cell of a sweep, its four initial states
 #: (`compare.atlas.cells.INITIAL_STATES`) up to 50 surface periods each. Measured
-#: (2026-12-15, this machine, one process): 60 x 60 cells over the atlas benchmark's grid
-#: (Omega 0.05..3, alpha 0.1..20) took 0.30 ms a cell at eta = 0.85 and 0.32 ms at 0.2.
+#: (2026-12-15, this machine, one process, CPU time, best of two; with `long_term`
+#: settling by shooting): 60 x 60 cells over the atlas benchmark's grid (Omega 0.05..3,
+#: alpha 0.1..20) took 0.41 ms a cell at eta = 0.85 and 0.47 ms at 0.2.
 #: A cell that settles stops early, so more periods cost at most proportionally; cells at
 #: low Omega cost more (3.8 ms at Omega = 1e-4, many events a surface period).
-REFERENCE_CELL_SECONDS = 3.2e-4
+REFERENCE_CELL_SECONDS = 4.7e-4
 
 #: The most estimated time, on the workers at hand, that a command starts without being
 #: told to (`check_limit`): a day.
