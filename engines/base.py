@@ -1,17 +1,19 @@
 """The one interface every engine adapter implements, and the law the switch emulates.
 
-`Engine`'s docstring is the contract an adapter fulfils (what it sets, what `_run` does
-and may assume, the friction modes and profiles, the optional hooks). The base class does
-the bookkeeping once (argument checks in `Engine.run_spec`, the initial state, timing, the
-provenance, turning a crash or a NaN into a failed `Trajectory`); an adapter only builds
-its model and steps it in `_run`. `PaperLawSwitch` is the paper's friction law, the one
-place the ``"switch"`` mode's decisions are made.
+`Engine`'s docstring is the contract an adapter fulfils (what it sets, what its `Stepper`
+does and may assume, the friction modes and profiles, the optional hooks). The base class
+does the bookkeeping once (argument checks in `Engine.run_spec`, the initial state, timing,
+the provenance, turning a crash or a NaN into a failed `Trajectory`, a run advanced chunk by
+chunk: `Run`); an adapter only builds its model in `Engine._start` and steps it in
+`Stepper.advance`. `PaperLawSwitch` is the paper's friction law, the one place the
+``"switch"`` mode's decisions are made.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
 import importlib.util
+import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -29,7 +31,9 @@ __all__ = [
     "Capabilities",
     "Engine",
     "PaperLawSwitch",
+    "Run",
     "RunSpec",
+    "Stepper",
 ]
 
 #: Friction modes: one coefficient (kinetic or static), the emulated switch of the paper's
@@ -68,7 +72,11 @@ class Capabilities:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """Validated arguments of one `Engine.simulate` call, handed to `Engine._run`."""
+    """Validated arguments of one run, handed to `Engine._start`.
+
+    ``t_end`` is the horizon of a one-shot run (`Engine.simulate`); a run started with
+    `Engine.start` has none (``inf``): its `Run.advance` calls say how far it goes.
+    """
 
     scenario: Scenario
     t_end: float
@@ -82,13 +90,25 @@ class RunSpec:
     @property
     def steps(self) -> int:
         """Number of steps of size dt to reach t_end (the last one may end past it)."""
-        return int(np.ceil(self.t_end / self.dt - 1e-9))
+        return steps_to(self.t_end, self.dt)
+
+    def records_to(self, t_end: float) -> int:
+        """Recorded intervals after the start that reach ``t_end``: the steps to it,
+        rounded up to whole intervals of ``record_every`` steps (the last sample may lie
+        past it)."""
+        return -(-steps_to(t_end, self.dt) // self.record_every)
 
     @property
     def mu_start(self) -> float:
         """The single coefficient a constant-friction mode uses (or the switch starts with)."""
         s = self.scenario
         return s.mu_k if self.friction == "kinetic" else s.mu_s
+
+
+def steps_to(t_end: float, dt: float) -> int:
+    """Number of steps of size ``dt`` from t = 0 to reach ``t_end`` (the last one may end
+    past it)."""
+    return int(np.ceil(t_end / dt - 1e-9))
 
 
 class PaperLawSwitch:
@@ -183,21 +203,30 @@ class Engine(ABC):
        when the flag is set), and in ``notes`` what the engine cannot model faithfully.
        The registry tests check every declaration against a run.
 
-    **What `_run(spec, meta)` does and may assume**:
+    **What `_start(spec, meta)` and its `Stepper` do and may assume** (a run is
+    resumable: `start` gives a `Run` that the caller advances chunk by chunk, and
+    `simulate` is that run advanced once, to t_end):
 
-    5. It may assume ``spec`` is valid (`run_spec` made it): 0 < dt <= `max_dt`, t_end
-       finite and > 0, ``spec.friction`` one of the declared modes, ``spec.profile`` one
-       of `PROFILES`, ``spec.record_every`` an int >= 1, ``spec.x0`` and ``spec.v0``
-       finite floats (relative rest on the plate, x_b(0) and x_b'(0), unless the caller
-       gave them). It must not validate again.
-    6. The run starts at t = 0 from x = spec.x0, v = spec.v0 and takes ``spec.steps``
-       steps of dt (the last may end past t_end), or enough more to finish the last
-       recorded interval. Samples are kept every ``record_every`` steps: t = 0,
-       r dt, 2 r dt, ... (r = record_every; an index times dt, or the engine's own clock
-       to rounding), the first sample is the start state itself (x[0] = x0, v[0] = v0 to
-       rounding) and the last lies within r dt of t_end, either side. Thinning is not
-       physics: a run with r > 1 gives the samples of the r = 1 run.
-    7. It returns a `Trajectory` of ``spec.scenario`` with, per sample: ``t`` [s]; the
+    5. They may assume ``spec`` is valid (`run_spec` made it): 0 < dt <= `max_dt`,
+       ``spec.friction`` one of the declared modes, ``spec.profile`` one of `PROFILES`,
+       ``spec.record_every`` an int >= 1, ``spec.x0`` and ``spec.v0`` finite floats
+       (relative rest on the plate, x_b(0) and x_b'(0), unless the caller gave them). They
+       must not validate again, and must not use ``spec.t_end`` (``inf`` for a run of
+       `start`). `_start` builds the model at the run's start and takes no step.
+    6. `Stepper.advance` (``records``) steps on from where the engine is -- its own state,
+       never rebuilt from (x, v) -- until ``records`` recorded intervals after the start
+       are taken: records * record_every steps of dt from t = 0 in all, those of earlier
+       calls included (the base asks only for more than it has). Samples are kept every
+       ``record_every`` steps: t = 0, r dt, 2 r dt, ... (r = record_every; an index
+       times dt, or the engine's own clock to rounding), the first sample is the start
+       state itself (x[0] = x0, v[0] = v0 to rounding). Thinning is not physics: a run
+       with r > 1 gives the samples of the r = 1 run. Nor is chunking: any sequence of
+       calls that ends at the same ``records`` gives the same samples, bit for bit, as
+       one call (the same steps in the same order; an adapter that reads a sample's
+       forces from the step after it takes that step ahead and keeps it for the next
+       call).
+    7. `Stepper.trajectory` returns the `Trajectory` of ``spec.scenario`` of every sample
+       so far (t = 0 to the last), with, per sample: ``t`` [s]; the
        block's absolute ``x`` [m] and ``v`` [m/s]; the plate's ``x_b``, ``v_b`` as the
        engine moved it (its plate body's state, so a tracking error shows; a kinematic
        plate that lands on x_b exactly may report x_b itself); ``friction`` [N],
@@ -211,27 +240,31 @@ class Engine(ABC):
        (kinematic body, velocity motor, servo with feedforward), it follows that motion;
        where the plate can deviate the adapter reports max |x_plate - x_b| / x_s as
        ``meta["plate_tracking_error_xs"]``.
-    9. ``meta`` is a fresh dict the base hands in; the adapter writes what it measured
-       that no other engine has (plate tracking error, settings in force, switch counts,
-       integrator steps) and passes it on as ``Trajectory(..., meta=meta)``. The
-       provenance is not the adapter's: the base sets ``Trajectory.run`` (a
-       `reference.RunInfo`: variant, engine, version, friction, profile, dt, the steps
-       the samples span, record_every, wall time) over whatever the adapter returned.
-    10. On failure it raises (any `Exception`) or returns
-        ``Trajectory.failed(spec.scenario, message, meta=meta)`` for a failure it detects
-        itself (e.g. a contact lost). An engine's own report that the simulation went
+    9. ``meta`` is a fresh dict the base hands to `_start`; the stepper writes what it
+       measured over the run so far that no other engine has (plate tracking error,
+       settings in force, switch counts, integrator steps) and passes it on as
+       ``Trajectory(..., meta=meta)``. The provenance is not the adapter's: the base
+       sets ``Trajectory.run`` (a `reference.RunInfo`: variant, engine, version,
+       friction, profile, dt, the steps the samples span, record_every, wall time) over
+       whatever the adapter returned.
+    10. On failure `_start`, `Stepper.advance` or `Stepper.trajectory` raises (any
+        `Exception`), or `trajectory` returns ``Trajectory.failed(spec.scenario,
+        message, meta=meta)`` for a failure the stepper detects itself (e.g. a contact
+        lost). An engine's own report that the simulation went
         unstable is such a failure, with the engine's words as the message, even where
         the engine recovers and steps on (MuJoCo counts its "Nan, Inf or huge value"
         warnings in ``MjData.warning`` and resets the state): the samples are then not
         the system's, and an ``ok`` trajectory must never carry them. The base turns an
         exception into a failed trajectory with ``"ExcType: message"``, and a non-finite
-        x, v or friction into one with ``"non-finite state (diverged)"``; `simulate` never
-        raises for what the engine does, only for bad arguments.
-    11. Deterministic: the same spec gives the same arrays, bit for bit, in any order of
-        runs and in a fresh process.
+        x, v or friction into one with ``"non-finite state (diverged)"``, and advances a
+        failed run no further; `simulate` and `Run.advance` never raise for what the
+        engine does, only for bad arguments.
+    11. Deterministic: the same spec and the same advances give the same arrays, bit for
+        bit, in any order of runs and in a fresh process.
     12. No state left behind: a run builds its own model (world, client, space) and
-        releases it (e.g. disconnects a physics client in a ``finally``); nothing
-        module-level or engine-global is changed, so runs are independent.
+        `Stepper.close` releases it (e.g. disconnects a physics client; the base calls
+        it once, when the run ends or fails); nothing module-level or engine-global is
+        changed, so runs (and runs in progress side by side) are independent.
     13. Units are SI throughout, the scenario's; any engine-internal scaling is undone
         before the arrays are returned.
     14. An engine module imports only `reference`, its engine and `engines.base` (besides
@@ -274,7 +307,7 @@ class Engine(ABC):
         natural period over `MIN_STEPS_PER_NATURAL_PERIOD`. Override it only with a
         measured reason; `run_spec` validates dt against it.
     21. The bare benchmark -- override `_bare_loop` to give `bare_steps_per_second` the
-        same model, start and plate drive as `_run`, stepped ``spec.steps`` times by the
+        same model, start and plate drive as `simulate`, stepped ``spec.steps`` times by the
         leanest loop a user of the engine would write: nothing recorded, no coefficient
         switched (a ``"switch"`` run is timed as the plain Python stepping loop it needs,
         where the constant modes may use a faster batch call). It is a context manager:
@@ -319,7 +352,7 @@ class Engine(ABC):
         self,
         scenario: Scenario,
         *,
-        t_end: float,
+        t_end: float | None,
         dt: float,
         x0: float | None = None,
         v0: float | None = None,
@@ -327,10 +360,11 @@ class Engine(ABC):
         profile: str = "tuned",
         record_every: int = 1,
     ) -> RunSpec:
-        """The validated arguments of one run: what `simulate` hands to `_run`.
+        """The validated arguments of one run: what `simulate` and `start` hand to `_start`.
 
-        Parameters are those of `simulate`; ``friction=None`` is `default_friction`, and
-        x0, v0 left out are relative rest on the plate at t = 0.
+        Parameters are those of `simulate`; ``friction=None`` is `default_friction`, x0,
+        v0 left out are relative rest on the plate at t = 0, and ``t_end=None`` is a run
+        without a horizon (`start`: ``spec.t_end`` is ``inf``).
 
         Raises
         ------
@@ -344,8 +378,10 @@ class Engine(ABC):
             friction = self.default_friction
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-        if not (np.isfinite(t_end) and t_end > 0):
-            raise ValueError(f"t_end must be a finite time > 0 s, got {t_end!r}")
+        if t_end is None:
+            t_end = math.inf
+        else:
+            _check_t_end(t_end)
         dt_max = self.max_dt(scenario)
         if not (np.isfinite(dt) and 0 < dt <= dt_max):
             raise ValueError(
@@ -364,6 +400,54 @@ class Engine(ABC):
         x, v = scenario.initial_state(x0, v0)
         return RunSpec(scenario, float(t_end), float(dt), x, v, friction, profile, record_every)
 
+    def start(
+        self,
+        scenario: Scenario,
+        *,
+        dt: float,
+        x0: float | None = None,
+        v0: float | None = None,
+        friction: str | None = None,
+        profile: str = "tuned",
+        record_every: int = 1,
+    ) -> Run:
+        """Start a resumable run of the engine on ``scenario`` at t = 0 with step ``dt``.
+
+        The model is built and no step taken; `Run.advance` steps it on to a time, as
+        often as wanted, each call continuing from the engine's own state where the last
+        one stopped (a run advanced in chunks is the one-shot run, bit for bit: rule 6 of
+        the contract). Close the run (or use it as a context manager) to release the
+        engine.
+
+        Parameters are those of `simulate`, without t_end.
+
+        Raises
+        ------
+        ValueError
+            For arguments out of range, as `run_spec`.
+
+        Examples
+        --------
+        >>> from engines import get
+        >>> s = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
+        >>> with get("pymunk").start(s, dt=2e-5) as run:
+        ...     first = run.advance(0.1 * s.period_b)
+        ...     whole = run.advance(0.2 * s.period_b)
+        >>> bool(whole.t[len(first) - 1] == first.t[-1]), len(whole) > len(first)
+        (True, True)
+        """
+        spec = self.run_spec(
+            scenario,
+            t_end=None,
+            dt=dt,
+            x0=x0,
+            v0=v0,
+            friction=friction,
+            profile=profile,
+            record_every=record_every,
+        )
+        return Run(self, spec)
+
     def simulate(
         self,
         scenario: Scenario,
@@ -377,6 +461,8 @@ class Engine(ABC):
         record_every: int = 1,
     ) -> Trajectory:
         """Run the engine on ``scenario`` from t = 0 to ``t_end`` with step ``dt``.
+
+        The run of `start`, advanced once to ``t_end`` and closed.
 
         Parameters
         ----------
@@ -416,29 +502,8 @@ class Engine(ABC):
             profile=profile,
             record_every=record_every,
         )
-        info = RunInfo(
-            variant=self.name,
-            engine=self.package,
-            version=self.version,
-            friction=spec.friction,
-            profile=spec.profile,
-            dt=spec.dt,
-            steps=spec.steps,
-            record_every=spec.record_every,
-        )
-        meta: dict[str, Any] = {}
-        start = time.perf_counter()
-        try:
-            traj = self._run(spec, meta)
-        except Exception as exc:  # an engine crash is a finding, not a suite killer
-            info = replace(info, wall_time=time.perf_counter() - start)
-            return Trajectory.failed(scenario, f"{type(exc).__name__}: {exc}", run=info, meta=meta)
-        info = replace(info, wall_time=time.perf_counter() - start, steps=_steps_taken(traj, spec))
-        if traj.ok and not all(np.all(np.isfinite(a)) for a in (traj.x, traj.v, traj.friction)):
-            return Trajectory.failed(
-                scenario, "non-finite state (diverged)", run=info, meta=traj.meta
-            )
-        return replace(traj, run=info)
+        with Run(self, spec) as run:
+            return run.advance(spec.t_end)
 
     @property
     def has_bare_benchmark(self) -> bool:
@@ -484,14 +549,136 @@ class Engine(ABC):
         raise NotImplementedError(f"{self.name} has no bare benchmark")
 
     @abstractmethod
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
-        """Build the model, step it, and return the recorded trajectory with ``meta``
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        """Build the model at the run's start and return its stepper, no step taken
         (rules 5-17 of the contract)."""
 
 
-def _steps_taken(traj: Trajectory, spec: RunSpec) -> int:
+class Stepper(ABC):
+    """An adapter's engine in the middle of a run (rules 6-12 of the `Engine` contract):
+    the model `Engine._start` built, stepped so far, and the samples it recorded."""
+
+    @abstractmethod
+    def advance(self, records: int) -> None:
+        """Step on until ``records`` recorded intervals after the start are taken
+        (more than so far), continuing from the engine's own state (rule 6)."""
+
+    @abstractmethod
+    def trajectory(self) -> Trajectory:
+        """Every sample so far, t = 0 to the last, with ``meta`` (rule 7)."""
+
+    def close(self) -> None:  # noqa: B027 -- most engines free their model with it
+        """Release the model (rule 12); by default there is nothing to release."""
+
+
+class Run:
+    """A resumable engine run: `Engine.start` makes it, `advance` steps it on.
+
+    The bookkeeping of the contract for a run in chunks: the wall time (the model's
+    build and every advance), the provenance, a crash or a NaN turned into a failed
+    `Trajectory` (a failed run is advanced no further), the engine released by `close`
+    (or on leaving a ``with`` block; also when the run fails).
+    """
+
+    def __init__(self, engine: Engine, spec: RunSpec) -> None:
+        self.engine, self.spec = engine, spec
+        self.info = RunInfo(
+            variant=engine.name,
+            engine=engine.package,
+            version=engine.version,
+            friction=spec.friction,
+            profile=spec.profile,
+            dt=spec.dt,
+            steps=0,
+            record_every=spec.record_every,
+        )
+        self.meta: dict[str, Any] = {}
+        #: Recorded intervals taken so far.
+        self.records = 0
+        self._failed: Trajectory | None = None
+        self._wall = 0.0
+        self._stepper: Stepper | None = None
+        start = time.perf_counter()
+        try:
+            self._stepper = engine._start(spec, self.meta)
+        except Exception as exc:  # an engine crash is a finding, not a suite killer
+            planned = spec.steps if math.isfinite(spec.t_end) else 0
+            self._fail(f"{type(exc).__name__}: {exc}", planned)
+        self._wall += time.perf_counter() - start
+
+    @property
+    def ok(self) -> bool:
+        """False once the run has failed."""
+        return self._failed is None
+
+    def advance(self, t_end: float) -> Trajectory:
+        """Step on to ``t_end`` [s] (no step where the run is there already) and return
+        the whole run so far, t = 0 to its last sample (within ``record_every`` steps of
+        ``t_end``, either side), as `Engine.simulate` would return it for ``t_end``.
+
+        A failed run returns its failed trajectory, whatever ``t_end``.
+
+        Raises
+        ------
+        ValueError
+            For a t_end that is not a finite time > 0.
+        RuntimeError
+            When the run was closed before it failed.
+        """
+        _check_t_end(t_end)
+        if self._failed is not None:
+            return self._failed
+        if self._stepper is None:
+            raise RuntimeError(f"the {self.engine.name} run is closed: start another")
+        records = self.spec.records_to(t_end)
+        start = time.perf_counter()
+        try:
+            if records > self.records:
+                self._stepper.advance(records)
+                self.records = records
+            traj = self._stepper.trajectory()
+        except Exception as exc:  # an engine crash is a finding, not a suite killer
+            self._wall += time.perf_counter() - start
+            return self._fail(f"{type(exc).__name__}: {exc}", records * self.spec.record_every)
+        self._wall += time.perf_counter() - start
+        planned = records * self.spec.record_every
+        info = replace(
+            self.info, wall_time=self._wall, steps=_steps_taken(traj, self.spec.dt, planned)
+        )
+        if traj.ok and not all(np.all(np.isfinite(a)) for a in (traj.x, traj.v, traj.friction)):
+            return self._fail("non-finite state (diverged)", info.steps, traj.meta)
+        if not traj.ok:
+            return self._fail(traj.message, info.steps, traj.meta)
+        return replace(traj, run=info)
+
+    def close(self) -> None:
+        """Release the engine (once; a closed run is not advanced again)."""
+        stepper, self._stepper = self._stepper, None
+        if stepper is not None:
+            stepper.close()
+
+    def __enter__(self) -> Run:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _fail(self, message: str, steps: int, meta: dict[str, Any] | None = None) -> Trajectory:
+        info = replace(self.info, wall_time=self._wall, steps=steps)
+        meta = self.meta if meta is None else meta
+        self._failed = Trajectory.failed(self.spec.scenario, message, run=info, meta=meta)
+        self.close()
+        return self._failed
+
+
+def _check_t_end(t_end: float) -> None:
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end must be a finite time > 0 s, got {t_end!r}")
+
+
+def _steps_taken(traj: Trajectory, dt: float, planned: int) -> int:
     """Engine steps a run took: its last sample's time over dt (an adapter may stop at a
-    whole number of recorded samples), or the planned steps when it kept none."""
+    whole number of recorded samples), or the ``planned`` steps when it kept none."""
     if len(traj) == 0:
-        return spec.steps
-    return round(float(traj.t[-1]) / spec.dt)
+        return planned
+    return round(float(traj.t[-1]) / dt)

@@ -63,7 +63,7 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 
 __all__ = [
     "CONTACT_SLOP",
@@ -336,20 +336,36 @@ class BulletEngine(Engine):
         finally:
             p.disconnect(physicsClientId=model.client)
 
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
-        p = _pybullet()
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _BulletStepper(spec, meta)
 
-        model = build_model(spec)
-        try:
-            return self._step(p, model, spec, meta)
-        finally:
-            p.disconnect(physicsClientId=model.client)
 
-    def _step(self, p: Any, model: BulletModel, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+class _BulletStepper(Stepper):
+    """A PyBullet run in progress: the physics client, the switch's state, the samples so
+    far. `close` disconnects the client."""
+
+    def __init__(self, spec: RunSpec, meta: dict[str, Any]) -> None:
+        self.p = _pybullet()
+        self.spec, self.meta = spec, meta
+        self.model = build_model(spec)
+        s = spec.scenario
+        self.records = 0
+        self.rule = _switch_rule(spec) if spec.friction == "switch" else None
+        self.mu, self.switches = spec.mu_start, 0
+        self.x, self.v, self.s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
+        # x, v, x_b, v_b, friction, normal of each sample; the start's forces are the
+        # first step's (filled in by `trajectory`)
+        self.rec: list[list[float]] = [
+            [spec.x0, spec.v0, float(s.plate_position(0.0)), float(s.plate_velocity(0.0)),
+             0.0, 0.0]
+        ]  # fmt: skip
+        self.points_min = np.inf
+
+    def advance(self, records: int) -> None:
+        p, spec, model = self.p, self.spec, self.model
         s, dt, every = spec.scenario, spec.dt, spec.record_every
-        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
-        steps = n_rec * every
-        t = np.arange(steps + 1, dtype=np.float64) * dt
+        first = self.records * every
+        t = np.arange(first, records * every + 1, dtype=np.float64) * dt
         plate_v = (np.diff(s.plate_position(t)) / dt).tolist()
 
         cid, plate, block = model.client, model.plate, model.block
@@ -359,16 +375,11 @@ class BulletEngine(Engine):
         motor, push, step = p.setJointMotorControl2, p.applyExternalForce, p.stepSimulation
         joint_state, dynamics = p.getJointState, p.changeDynamics
         origin = [0.0, 0.0, 0.0]
-        rule = _switch_rule(spec) if spec.friction == "switch" else None
-        mu, switches = spec.mu_start, 0
-
-        rec = np.empty((5, n_rec + 1))  # x, v, x_b, v_b, friction; normal separately
-        normal = np.empty(n_rec + 1)
-        rec[:, 0] = spec.x0, spec.v0, s.plate_position(0.0), s.plate_velocity(0.0), 0.0
-        points_min = np.inf
-        x, v, s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
-        for r in range(1, n_rec + 1):
-            for i in range((r - 1) * every, r * every):
+        rule, mu, switches = self.rule, self.mu, self.switches
+        x, v, s_prev = self.x, self.v, self.s_prev
+        rec, points_min = self.rec, self.points_min
+        for r in range(records - self.records):
+            for i in range(r * every, (r + 1) * every):
                 s_i = plate_v[i]
                 if rule is not None:
                     mu_next = rule(x, v, s_i, s_prev)
@@ -383,31 +394,41 @@ class BulletEngine(Engine):
                 step(physicsClientId=cid)
                 x, v = joint_state(block, bx, physicsClientId=cid)[:2]
             xb, vb = joint_state(plate, pl, physicsClientId=cid)[:2]
-            friction, normal[r], points = _contact_forces(p, model)
-            rec[:, r] = x, v, xb, vb, friction
+            friction, normal, points = _contact_forces(p, model)
+            rec.append([x, v, xb, vb, friction, normal])
             points_min = min(points_min, points)
+        self.records, self.mu, self.switches = records, mu, switches
+        self.x, self.v, self.s_prev, self.points_min = x, v, s_prev, points_min
 
+    def trajectory(self) -> Trajectory:
+        p, spec, meta = self.p, self.spec, self.meta
+        s, every = spec.scenario, spec.record_every
+        rec = np.array(self.rec).T  # x, v, x_b, v_b, friction, normal
         # The start has no step yet: it repeats the forces of the first recorded step.
-        rec[4, 0], normal[0] = rec[4, 1], normal[1]
-        x_b = rec[2]
-        track = np.abs(x_b - s.plate_position(t[::every]))
+        rec[4:, 0] = rec[4:, 1]
+        t = np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt
+        x_b, normal = rec[2], rec[5]
+        track = np.abs(x_b - s.plate_position(t))
         meta["plate_tracking_error"] = float(track.max())
         meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
         meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
-        meta["contact_points_min"] = int(points_min)
-        meta["settings"] = dict(p.getPhysicsEngineParameters(physicsClientId=cid))
+        meta["contact_points_min"] = int(self.points_min)
+        meta["settings"] = dict(p.getPhysicsEngineParameters(physicsClientId=self.model.client))
         if spec.profile == "tuned":
             meta["settings"].update(TUNED_BODY_SETTINGS)
-        if rule is not None:
-            meta["coefficient_switches"] = switches
+        if self.rule is not None:
+            meta["coefficient_switches"] = self.switches
         return Trajectory(
             scenario=s,
-            t=t[::every],
+            t=t,
             x=rec[0].copy(),
             v=rec[1].copy(),
             x_b=x_b.copy(),
             v_b=rec[3].copy(),
             friction=rec[4].copy(),
-            normal=normal,
+            normal=normal.copy(),
             meta=meta,
         )
+
+    def close(self) -> None:
+        self.p.disconnect(physicsClientId=self.model.client)

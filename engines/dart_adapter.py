@@ -76,7 +76,7 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 
 __all__ = ["TUNED_SETTINGS", "DartEngine", "DartModel", "build_model"]
 
@@ -232,9 +232,9 @@ def _switch_rule(spec: RunSpec, spring: str) -> Callable[[float, float, float, f
     return rule
 
 
-def _plate_commands(scenario: Scenario, dt: float, steps: int) -> list[float]:
-    """Secant plate velocities of steps 0 .. steps (one more for the switch's look-ahead)."""
-    t = np.arange(steps + 2, dtype=np.float64) * dt
+def _plate_commands(scenario: Scenario, dt: float, first: int, count: int) -> list[float]:
+    """Secant plate velocities of the ``count`` steps from step ``first`` on."""
+    t = np.arange(first, first + count + 1, dtype=np.float64) * dt
     return (np.diff(scenario.plate_position(t)) / dt).tolist()
 
 
@@ -269,7 +269,7 @@ class DartEngine(Engine):
         or recorded, no coefficient is switched."""
         s = spec.scenario
         model = build_model(spec)
-        commands = _plate_commands(s, spec.dt, spec.steps)[: spec.steps]
+        commands = _plate_commands(s, spec.dt, 0, spec.steps)
 
         def loop() -> None:
             (plate, block_x, block_y), step = model.dofs, model.world.step
@@ -283,25 +283,37 @@ class DartEngine(Engine):
 
         yield loop
 
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
-        s, dt = spec.scenario, spec.dt
-        model = build_model(spec)
-        every = spec.record_every
-        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
-        steps = n_rec * every
-        commands = _plate_commands(s, dt, steps)
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _DartStepper(spec, meta)
+
+
+class _DartStepper(Stepper):
+    """A DART run in progress: the world, the switch's state and the samples so far."""
+
+    def __init__(self, spec: RunSpec, meta: dict[str, Any]) -> None:
+        self.spec, self.meta = spec, meta
+        self.model = build_model(spec)
+        self.records = 0
+        self.rule = _switch_rule(spec, self.model.spring) if spec.friction == "switch" else None
+        self.mu, self.switches = spec.mu_start, 0
+        plate = self.model.dofs[0]
+        # x, v, x_plate, v_plate, friction, normal of each sample; the start's forces are
+        # the first step's (filled in by `trajectory`)
+        self.out = [[spec.x0, spec.v0, plate.getPosition(), plate.getVelocity(), 0.0, 0.0]]
+
+    def advance(self, records: int) -> None:
+        spec, model = self.spec, self.model
+        s, dt, every = spec.scenario, spec.dt, spec.record_every
+        first, stop = self.records * every, records * every
+        commands = _plate_commands(s, dt, first, stop - first + 1)  # one ahead for the rule
 
         (plate, block_x, block_y), block = model.dofs, model.block
         step, aspects = model.world.step, model.aspects
         load, k, applied = -s.load, s.stiffness, model.spring == "force"
-        rule = _switch_rule(spec, model.spring) if spec.friction == "switch" else None
-        mu, switches = spec.mu_start, 0
-
-        out = np.empty((n_rec + 1, 6))  # x, v, x_plate, v_plate, friction, normal
-        out[0, :4] = spec.x0, spec.v0, plate.getPosition(), plate.getVelocity()
-        x = spec.x0
-        for r in range(1, n_rec + 1):
-            for i in range((r - 1) * every, r * every):
+        rule, mu, switches, out = self.rule, self.mu, self.switches, self.out
+        x = out[-1][0]
+        for r in range(records - self.records):
+            for i in range(r * every, (r + 1) * every):
                 if rule is not None:
                     mu_next = rule(x, block_x.getVelocity(), commands[i], commands[i + 1])
                     if mu_next != mu:
@@ -315,18 +327,25 @@ class DartEngine(Engine):
                 step()
                 x = block_x.getPosition()
             f_x, f_y = block.getConstraintForces().tolist()
-            out[r] = x, block_x.getVelocity(), plate.getPosition(), plate.getVelocity(), f_x, f_y
+            out.append(
+                [x, block_x.getVelocity(), plate.getPosition(), plate.getVelocity(), f_x, f_y]
+            )
+        self.records, self.mu, self.switches = records, mu, switches
+
+    def trajectory(self) -> Trajectory:
+        spec, meta, model = self.spec, self.meta, self.model
+        s, every = spec.scenario, spec.record_every
+        out = np.array(self.out)
         # The start has no step yet: it repeats the forces of the first recorded step.
         out[0, 4:] = out[1, 4:]
-
-        t = np.arange(steps + 1, dtype=np.float64)[::every] * dt
+        t = np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt
         track = np.abs(out[:, 2] - s.plate_position(t))
         meta["spring"] = model.spring
         meta["settings"] = _settings(model.world)
         meta["plate_tracking_error"] = float(track.max())
         meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
-        if rule is not None:
-            meta["coefficient_switches"] = switches
+        if self.rule is not None:
+            meta["coefficient_switches"] = self.switches
         return Trajectory(
             scenario=s,
             t=t,

@@ -55,7 +55,7 @@ from numpy.typing import NDArray
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, RunSpec
+from .base import Capabilities, Engine, RunSpec, Stepper
 
 __all__ = [
     "CONTINUOUS_TUNED",
@@ -359,40 +359,59 @@ class _DrakeEngine(Engine):
     ) -> None:
         """Integrator settings of the profile (and what they are, into ``meta``)."""
 
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _DrakeStepper(self, spec, meta)
+
+
+class _DrakeStepper(Stepper):
+    """A Drake run in progress: the simulator (its integrator state carried from call to
+    call by `Simulator.AdvanceTo`) and the samples so far."""
+
+    def __init__(self, engine: _DrakeEngine, spec: RunSpec, meta: dict[str, Any]) -> None:
         from pydrake.systems.analysis import Simulator
 
-        model = self._model(spec)
-        z0 = self._rest_z(model, spec)
-        simulator = Simulator(model.diagram)
-        context = simulator.get_mutable_context()
-        plant_context = model.plant.GetMyMutableContextFromRoot(context)
-        _set_state(model, plant_context, spec, z0)
-        self._configure(simulator, model, spec, meta)
-        simulator.Initialize()
-        nsample = spec.steps + 1
-        state = np.empty((nsample, 6))  # plate x, block x, block z, then their rates
-        force = np.empty((nsample, 3))
-        plant, dt, advance = model.plant, spec.dt, simulator.AdvanceTo
-        for k in range(nsample):
-            if k:
-                advance(k * dt)
-            state[k] = plant.GetPositionsAndVelocities(plant_context)
-            force[k] = _contact_force(model, plant_context)
-        if self.discrete:
-            force[0] = (0.0, 0.0, spec.scenario.normal_force)  # no step has run yet
-        else:
-            meta["integrator_steps"] = simulator.get_integrator().get_num_steps_taken()
-        return _trajectory(spec, meta, state, force)
+        self.engine, self.spec, self.meta = engine, spec, meta
+        self.model = engine._model(spec)
+        z0 = engine._rest_z(self.model, spec)
+        self.simulator = Simulator(self.model.diagram)
+        context = self.simulator.get_mutable_context()
+        self.plant_context = self.model.plant.GetMyMutableContextFromRoot(context)
+        _set_state(self.model, self.plant_context, spec, z0)
+        engine._configure(self.simulator, self.model, spec, meta)
+        self.simulator.Initialize()
+        self.records = 0
+        self.state: list[FloatArray] = []  # plate x, block x, block z, then their rates
+        self.force: list[FloatArray] = []
+        self._sample()
+        if engine.discrete:
+            self.force[0] = _vec(0.0, 0.0, spec.scenario.normal_force)  # no step has run yet
+
+    def _sample(self) -> None:
+        self.state.append(self.model.plant.GetPositionsAndVelocities(self.plant_context))
+        self.force.append(_contact_force(self.model, self.plant_context))
+
+    def advance(self, records: int) -> None:
+        dt, every, advance = self.spec.dt, self.spec.record_every, self.simulator.AdvanceTo
+        # every dt, whatever record_every is, so that a thinned run is the same run
+        for k in range(self.records * every + 1, records * every + 1):
+            advance(k * dt)
+            if k % every == 0:
+                self._sample()
+        self.records = records
+
+    def trajectory(self) -> Trajectory:
+        if not self.engine.discrete:
+            integrator = self.simulator.get_integrator()
+            self.meta["integrator_steps"] = integrator.get_num_steps_taken()
+        return _trajectory(self.spec, self.meta, np.array(self.state), np.array(self.force))
 
 
 def _trajectory(
     spec: RunSpec, meta: dict[str, Any], state: FloatArray, force: FloatArray
 ) -> Trajectory:
     s = spec.scenario
-    keep = slice(None, None, spec.record_every)
-    t = (np.arange(len(state), dtype=np.float64) * spec.dt)[keep]
-    state, force = state[keep], force[keep]
+    every = spec.record_every
+    t = np.arange(0, (len(state) - 1) * every + 1, every, dtype=np.float64) * spec.dt
     track = np.abs(state[:, 0] - s.plate_position(t))
     meta["plate_tracking_error"] = float(track.max())
     meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 
 __all__ = ["SLIP_CHECKS", "UNSTABLE_WARNINGS", "MujocoContact", "MujocoJoint"]
 
@@ -112,35 +112,8 @@ class _MujocoEngine(Engine):
 
     # --- the run --------------------------------------------------------------------------
 
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
-        import mujoco
-        from mujoco import rollout
-
-        s, dt = spec.scenario, spec.dt
-        model = mujoco.MjModel.from_xml_string(self.xml(s, dt, spec.profile, spec.mu_start))
-        data = mujoco.MjData(model)
-        qpos0, qvel0, warm = self.initial_qpos_qvel(model, spec)
-        layout = _layout(model)
-        state0 = np.zeros(layout.nstate)
-        state0[layout.qpos : layout.qpos + model.nq] = qpos0
-        state0[layout.qvel : layout.qvel + model.nv] = qvel0
-        # One extra step: the sensors of step i describe the state before it (t_i), so
-        # N + 1 steps give the forces at every sample t_0 .. t_N.
-        nstep = spec.steps + 1
-        control = self.controls(s, dt, nstep)
-        if spec.friction == "switch":
-            states, sensors, counts = self._switch_loop(model, data, spec, state0, warm, control)
-            meta.update(counts)
-        else:
-            states, sensors = rollout.rollout(
-                model, data, state0, control[None], initial_warmstart=warm[None]
-            )
-            states, sensors = states[0], sensors[0]
-        unstable = _unstable(data)
-        if unstable:
-            return Trajectory.failed(s, unstable, meta=meta)
-        states = np.vstack([state0, states[:-1]])
-        return self._trajectory(spec, meta, layout, states, sensors)
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _MujocoStepper(self, spec, meta)
 
     @contextmanager
     def _bare_loop(self, spec: RunSpec) -> Iterator[Callable[[], None]]:
@@ -156,7 +129,7 @@ class _MujocoEngine(Engine):
         model = mujoco.MjModel.from_xml_string(self.xml(s, dt, spec.profile, spec.mu_start))
         data = mujoco.MjData(model)
         qpos, qvel, warm = self.initial_qpos_qvel(model, spec)
-        control = self.controls(s, dt, spec.steps)
+        control = self.controls(s, dt, 0, spec.steps)
         if spec.friction == "switch":
             data.qpos[:], data.qvel[:], data.qacc_warmstart[:] = qpos, qvel, warm
 
@@ -177,108 +150,24 @@ class _MujocoEngine(Engine):
 
         yield loop
 
-    def controls(self, scenario: Scenario, dt: float, nstep: int) -> FloatArray:
-        """Plate servo inputs (position, velocity setpoints, feedforward) for each step.
+    def controls(self, scenario: Scenario, dt: float, first: int, nstep: int) -> FloatArray:
+        """Plate servo inputs (position, velocity setpoints, feedforward) for the
+        ``nstep`` steps from step ``first`` on.
 
         The setpoints are the discrete path of semi-implicit Euler through x_b(t_i): the
         velocity entering step i is the backward secant (x_b(t_i) - x_b(t_{i-1})) / dt
         (the exact x_b'(0) at i = 0), and the feedforward is the carried mass times the
         change of that velocity over the step, so a plate on the path stays on it.
         """
-        t = np.arange(nstep + 1) * dt
+        lo = max(first - 1, 0)
+        t = np.arange(lo, first + nstep + 1, dtype=np.float64) * dt
         xb = scenario.plate_position(t)
-        vel = np.empty(nstep + 1)
-        vel[0] = scenario.plate_velocity(0.0)
-        vel[1:] = np.diff(xb) / dt
+        vel = np.diff(xb) / dt  # entering steps lo + 1 .. first + nstep
+        if first == 0:
+            vel = np.concatenate([[float(scenario.plate_velocity(0.0))], vel])
         carried = self.carried_mass_ratio * scenario.mass
         ff = carried * np.diff(vel) / dt
-        return np.column_stack([xb[:-1], vel[:-1], ff])
-
-    def _switch_loop(
-        self,
-        model: Any,
-        data: Any,
-        spec: RunSpec,
-        state0: FloatArray,
-        warm: FloatArray,
-        control: FloatArray,
-    ) -> tuple[FloatArray, FloatArray, dict[str, int]]:
-        """Step with mu_s while stuck and mu_k while sliding: `PaperLawSwitch`'s decisions.
-
-        - Stuck (bound mu_s N): with ``slip_check="redo"`` the step is taken and what it
-          shows decides (`_need_seen`): a friction saturated at mu_s N means the need
-          exceeded it, so the law's `~PaperLawSwitch.slips` holds and the slide begins
-          in this step: the step is undone and taken again with mu_k. With ``"predict"``
-          the need is predicted before the step -- the friction needed to stick at its
-          end, m x_b'' + k x (eq. 6) -- and the step is taken with mu_k when it slips.
-        - Sliding (bound mu_k N): MuJoCo holds the block once the friction it needs is
-          within mu_k N, so the step shows that need (friction off the bound); with the
-          friction needed to hold the stick from there, m x_b'' + k x, the law's
-          `~PaperLawSwitch.sticks` grants the stick (bound raised to mu_s N) or calls the
-          stop a reversal (the bound stays mu_k N).
-
-        The static bound applies from the first instant of a run from relative rest.
-        """
-        import mujoco
-
-        s = spec.scenario
-        m, k, w2 = s.mass, s.stiffness, s.omega_b**2
-        amp, wb, dt = s.amplitude, s.omega_b, spec.dt
-        nstep = len(control)
-        nstate = len(state0)
-        mu_s, mu_k = s.mu_s, s.mu_k
-        spec_phys = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        states = np.empty((nstep, nstate))
-        sensors = np.empty((nstep, model.nsensordata))
-        mujoco.mj_setState(model, data, state0, spec_phys)
-        data.qacc_warmstart[:] = warm
-        data.ctrl[:] = control[0]
-        mujoco.mj_forward(model, data)  # sensors of the initial state, for a first check
-        redo = self.slip_check == "redo"
-        saved = np.empty(nstate)
-        saved_warm = np.empty(model.nv)
-        law = PaperLawSwitch(spec)
-        slips_, sticks_ = law.slips, law.sticks
-        stuck = law.stuck
-        self.set_mu(model, s, mu_s if stuck else mu_k)
-        slips = sticks = redone = 0
-        ctrl, step, get, set_ = data.ctrl, mujoco.mj_step, mujoco.mj_getState, mujoco.mj_setState
-        for i in range(nstep):
-            ctrl[:] = control[i]
-            if stuck and redo:
-                get(model, data, saved, spec_phys)
-                saved_warm[:] = data.qacc_warmstart
-            elif stuck:
-                t1 = (i + 1) * dt
-                x1 = self._block_x(data) + amp * (math.sin(wb * t1) - math.sin(wb * i * dt))
-                if slips_(-m * w2 * amp * math.sin(wb * t1) + k * x1, self._normal(s, data)):
-                    self.set_mu(model, s, mu_k)
-                    stuck, slips = False, slips + 1
-            step(model, data)
-            friction, normal = self._friction_normal(s, data)
-            if stuck and slips_(_need_seen(friction, mu_s * normal), normal):
-                stuck, slips = False, slips + 1
-                self.set_mu(model, s, mu_k)
-                if redo:
-                    set_(model, data, saved, spec_phys)
-                    data.qacc_warmstart[:] = saved_warm
-                    step(model, data)
-                    redone += 1
-            elif not stuck:
-                need = _need_seen(friction, mu_k * normal)
-                if math.isfinite(need):  # the engine stopped the block: is the stick granted?
-                    t1 = (i + 1) * dt
-                    hold = -m * w2 * amp * math.sin(wb * t1) + k * self._block_x(data)
-                    if sticks_(need, hold, normal):
-                        stuck, sticks = True, sticks + 1
-                        self.set_mu(model, s, mu_s)
-            get(model, data, states[i], spec_phys)
-            sensors[i] = data.sensordata
-        return (
-            states,
-            sensors,
-            {"switch_slips": slips, "switch_sticks": sticks, "redone_steps": redone},
-        )
+        return np.column_stack([xb[first - lo : first - lo + nstep], vel[:-1], ff])
 
     @abstractmethod
     def _block_x(self, data: Any) -> float:
@@ -301,8 +190,6 @@ class _MujocoEngine(Engine):
         sensors: FloatArray,
     ) -> Trajectory:
         s = spec.scenario
-        keep = slice(None, None, spec.record_every)
-        states, sensors = states[keep], sensors[keep]
         t = states[:, 0]
         qpos = states[:, layout.qpos : layout.qvel]
         qvel = states[:, layout.qvel : layout.qvel + (layout.qvel - layout.qpos)]
@@ -317,6 +204,167 @@ class _MujocoEngine(Engine):
         return Trajectory(
             s, t, x, v, x_b.copy(), v_b.copy(), friction, None, normal, None, meta=meta
         )
+
+
+class _MujocoStepper(Stepper):
+    """A MuJoCo run in progress: the model and data, the switch's state, the samples so far.
+
+    Sample i is the state before step i with the sensors of step i (they describe the
+    state it starts from), so the stepper runs one step ahead of its last sample: a call
+    to `advance` takes the steps up to and including the one of its last sample, and the
+    next call continues from the state that step left, with its warmstart.
+    """
+
+    def __init__(self, engine: _MujocoEngine, spec: RunSpec, meta: dict[str, Any]) -> None:
+        import mujoco
+
+        s = spec.scenario
+        self.engine, self.spec, self.meta = engine, spec, meta
+        self.model = mujoco.MjModel.from_xml_string(
+            engine.xml(s, spec.dt, spec.profile, spec.mu_start)
+        )
+        self.data = mujoco.MjData(self.model)
+        qpos0, qvel0, warm = engine.initial_qpos_qvel(self.model, spec)
+        self.layout = _layout(self.model)
+        layout = self.layout
+        self.state = np.zeros(layout.nstate)  # before the next step
+        self.state[layout.qpos : layout.qpos + self.model.nq] = qpos0
+        self.state[layout.qvel : layout.qvel + self.model.nv] = qvel0
+        self.warm = warm
+        self.stepped = 0  # steps taken
+        self.states: list[FloatArray] = []  # kept samples, chunk by chunk
+        self.sensors: list[FloatArray] = []
+        self.unstable = ""
+        self.switch = spec.friction == "switch"
+        if self.switch:
+            self._start_switch()
+
+    def advance(self, records: int) -> None:
+        from mujoco import rollout
+
+        spec, every = self.spec, self.spec.record_every
+        first, stop = self.stepped, records * every + 1
+        control = self.engine.controls(spec.scenario, spec.dt, first, stop - first)
+        if self.switch:
+            after, sensors = self._switch_loop(control)
+        else:
+            after, sensors = rollout.rollout(
+                self.model,
+                self.data,
+                self.state,
+                control[None],
+                initial_warmstart=self.warm[None],
+            )
+            after, sensors = after[0], sensors[0]
+            self.warm = self.data.qacc_warmstart.copy()
+        self.unstable = self.unstable or _unstable(self.data)
+        before = np.vstack([self.state, after[:-1]])  # the state each step starts from
+        keep = slice((-first) % every, None, every)  # steps first .. stop - 1 on the grid
+        self.states.append(before[keep])
+        self.sensors.append(sensors[keep])
+        self.state, self.stepped = after[-1].copy(), stop
+
+    def trajectory(self) -> Trajectory:
+        if self.unstable:
+            return Trajectory.failed(self.spec.scenario, self.unstable, meta=self.meta)
+        if self.switch:
+            self.meta.update(self.counts)
+        states, sensors = np.vstack(self.states), np.vstack(self.sensors)
+        return self.engine._trajectory(self.spec, self.meta, self.layout, states, sensors)
+
+    def _start_switch(self) -> None:
+        """The switch loop's start: MuJoCo at the initial state (the sensors of it, for
+        a first check), the law from the run's start, its coefficient set."""
+        import mujoco
+
+        model, data, s = self.model, self.data, self.spec.scenario
+        spec_phys = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        mujoco.mj_setState(model, data, self.state, spec_phys)
+        data.qacc_warmstart[:] = self.warm
+        data.ctrl[:] = self.engine.controls(s, self.spec.dt, 0, 1)[0]
+        mujoco.mj_forward(model, data)  # sensors of the initial state, for a first check
+        self.law = PaperLawSwitch(self.spec)
+        self.stuck = self.law.stuck
+        self.engine.set_mu(model, s, s.mu_s if self.stuck else s.mu_k)
+        self.counts = {"switch_slips": 0, "switch_sticks": 0, "redone_steps": 0}
+
+    def _switch_loop(self, control: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Step with mu_s while stuck and mu_k while sliding: `PaperLawSwitch`'s decisions.
+
+        - Stuck (bound mu_s N): with ``slip_check="redo"`` the step is taken and what it
+          shows decides (`_need_seen`): a friction saturated at mu_s N means the need
+          exceeded it, so the law's `~PaperLawSwitch.slips` holds and the slide begins
+          in this step: the step is undone and taken again with mu_k. With ``"predict"``
+          the need is predicted before the step -- the friction needed to stick at its
+          end, m x_b'' + k x (eq. 6) -- and the step is taken with mu_k when it slips.
+        - Sliding (bound mu_k N): MuJoCo holds the block once the friction it needs is
+          within mu_k N, so the step shows that need (friction off the bound); with the
+          friction needed to hold the stick from there, m x_b'' + k x, the law's
+          `~PaperLawSwitch.sticks` grants the stick (bound raised to mu_s N) or calls the
+          stop a reversal (the bound stays mu_k N).
+
+        The static bound applies from the first instant of a run from relative rest.
+        """
+        import mujoco
+
+        engine, model, data, spec = self.engine, self.model, self.data, self.spec
+        s = spec.scenario
+        m, k, w2 = s.mass, s.stiffness, s.omega_b**2
+        amp, wb, dt = s.amplitude, s.omega_b, spec.dt
+        nstep, first = len(control), self.stepped
+        nstate = len(self.state)
+        mu_s, mu_k = s.mu_s, s.mu_k
+        spec_phys = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        states = np.empty((nstep, nstate))
+        sensors = np.empty((nstep, model.nsensordata))
+        redo = engine.slip_check == "redo"
+        saved = np.empty(nstate)
+        saved_warm = np.empty(model.nv)
+        slips_, sticks_ = self.law.slips, self.law.sticks
+        stuck = self.stuck
+        counts = self.counts
+        slips, sticks, redone = (
+            counts["switch_slips"],
+            counts["switch_sticks"],
+            counts["redone_steps"],
+        )
+        set_mu, block_x, friction_normal = engine.set_mu, engine._block_x, engine._friction_normal
+        ctrl, step, get, set_ = data.ctrl, mujoco.mj_step, mujoco.mj_getState, mujoco.mj_setState
+        for j in range(nstep):
+            i = first + j
+            ctrl[:] = control[j]
+            if stuck and redo:
+                get(model, data, saved, spec_phys)
+                saved_warm[:] = data.qacc_warmstart
+            elif stuck:
+                t1 = (i + 1) * dt
+                x1 = block_x(data) + amp * (math.sin(wb * t1) - math.sin(wb * i * dt))
+                if slips_(-m * w2 * amp * math.sin(wb * t1) + k * x1, engine._normal(s, data)):
+                    set_mu(model, s, mu_k)
+                    stuck, slips = False, slips + 1
+            step(model, data)
+            friction, normal = friction_normal(s, data)
+            if stuck and slips_(_need_seen(friction, mu_s * normal), normal):
+                stuck, slips = False, slips + 1
+                set_mu(model, s, mu_k)
+                if redo:
+                    set_(model, data, saved, spec_phys)
+                    data.qacc_warmstart[:] = saved_warm
+                    step(model, data)
+                    redone += 1
+            elif not stuck:
+                need = _need_seen(friction, mu_k * normal)
+                if math.isfinite(need):  # the engine stopped the block: is the stick granted?
+                    t1 = (i + 1) * dt
+                    hold = -m * w2 * amp * math.sin(wb * t1) + k * block_x(data)
+                    if sticks_(need, hold, normal):
+                        stuck, sticks = True, sticks + 1
+                        set_mu(model, s, mu_s)
+            get(model, data, states[j], spec_phys)
+            sensors[j] = data.sensordata
+        self.stuck = stuck
+        self.counts = {"switch_slips": slips, "switch_sticks": sticks, "redone_steps": redone}
+        return states, sensors
 
 
 def _layout(model: Any) -> _Layout:
@@ -524,9 +572,9 @@ class MujocoContact(_MujocoEngine):
   </sensor>
 </mujoco>"""
 
-    def controls(self, scenario: Scenario, dt: float, nstep: int) -> FloatArray:
+    def controls(self, scenario: Scenario, dt: float, first: int, nstep: int) -> FloatArray:
         """The plate servo inputs and the load P pressing the block down."""
-        plate = super().controls(scenario, dt, nstep)
+        plate = super().controls(scenario, dt, first, nstep)
         return np.column_stack([plate, np.full(nstep, -scenario.load)])
 
     def set_mu(self, model: Any, scenario: Scenario, mu: float) -> None:
@@ -556,7 +604,7 @@ class MujocoContact(_MujocoEngine):
         xb, vb = float(s.plate_position(0.0)), float(s.plate_velocity(0.0))
         qpos, qvel = np.array([xb, spec.x0, z]), np.array([vb, spec.v0, 0.0])
         data.qpos[:], data.qvel[:] = qpos, qvel
-        data.ctrl[:] = self.controls(s, model.opt.timestep, 1)[0]
+        data.ctrl[:] = self.controls(s, model.opt.timestep, 0, 1)[0]
         mujoco.mj_forward(model, data)
         return qpos, qvel, data.qacc.copy()
 

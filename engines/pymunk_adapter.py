@@ -42,7 +42,7 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 
 __all__ = ["SWITCH_CHECKS", "TUNED_SETTINGS", "PymunkEngine", "PymunkModel", "build_model"]
 
@@ -213,21 +213,43 @@ class PymunkEngine(Engine):
 
         yield loop
 
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _PymunkStepper(spec, meta, self.switch_check)
+
+
+class _PymunkStepper(Stepper):
+    """A pymunk run in progress: the space, the switch's state and the samples so far.
+
+    The hot loop talks to Chipmunk through pymunk's own cffi layer (`pymunk.cp`): the
+    Python properties cost more than a step. The contact impulses of each chunk are
+    appended by pymunk's batch iterator into one C array (2 floats per recorded step).
+    """
+
+    def __init__(self, spec: RunSpec, meta: dict[str, Any], switch_check: str) -> None:
+        self.spec, self.meta = spec, meta
+        self.model = build_model(spec)
+        self.records = 0
+        self.x, self.v = [spec.x0], [spec.v0]
+        self.jx: list[np.ndarray] = []  # contact impulses (x, y) per chunk of records
+        self.secant: list[np.ndarray] = []  # plate velocity of each recorded step
+        self.lost = ""
+        lead = _lead(spec)
+        # the state the switch rule reads before each step, and the coefficient in force
+        self.p_now, self.v_now = spec.x0 - spec.v0 * lead, spec.v0
+        self.s_prev = float(spec.scenario.plate_velocity(0.0))
+        self.mu, self.switches = spec.mu_start, 0
+        self.rule = _switch_rule(spec, switch_check) if spec.friction == "switch" else None
+        if self.rule is not None:
+            meta["switch_check"] = switch_check
+
+    def advance(self, records: int) -> None:
         from pymunk import cp, ffi
 
-        s = spec.scenario
-        model = build_model(spec)
-        every = spec.record_every
-        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
-        steps = n_rec * every
-        t = np.arange(steps + 1, dtype=np.float64) * spec.dt
+        s, spec, every = self.spec.scenario, self.spec, self.spec.record_every
+        first, n_rec = self.records * every, records - self.records
+        t = np.arange(first, records * every + 1, dtype=np.float64) * spec.dt
         secant = np.diff(s.plate_position(t)) / spec.dt
         plate_v = secant.tolist()
-
-        # The hot loop talks to Chipmunk through pymunk's own cffi layer (`pymunk.cp`):
-        # the Python properties cost more than a step. The contact impulses are appended
-        # by pymunk's batch iterator into one C array (2 floats per recorded step).
         impulses = ffi.gc(cp.pmFloatArrayNew(2 * n_rec + 2), cp.pmFloatArrayFree)
         batch = ffi.new("pmBatchedData *")
         batch.fields = cp.TOTAL_IMPULSE
@@ -237,21 +259,18 @@ class PymunkEngine(Engine):
         set_velocity, set_force = cp.cpBodySetVelocity, cp.cpBodySetForce
         get_position, get_velocity = cp.cpBodyGetPosition, cp.cpBodyGetVelocity
         set_friction = cp.cpShapeSetFriction
+        model = self.model
         plate, block = model.plate._body, model.block._body
         shape, cspace, step = model.block_shape._shape, model.space._space, model.space.step
         load = (0.0, -s.load)
         dt, lead = spec.dt, _lead(spec)
-
-        x = [spec.x0] * (n_rec + 1)
-        v = [spec.v0] * (n_rec + 1)
-        if spec.friction == "switch":
-            rule = _switch_rule(spec, self.switch_check)
-            mu = spec.mu_start
-            p_now, v_now = spec.x0 - spec.v0 * lead, spec.v0
-            s_prev = float(s.plate_velocity(0.0))
-            switches = 0
-            for r in range(1, n_rec + 1):
-                for i in range((r - 1) * every, r * every):
+        x, v = self.x, self.v
+        rule = self.rule
+        if rule is not None:
+            mu, switches = self.mu, self.switches
+            p_now, v_now, s_prev = self.p_now, self.v_now, self.s_prev
+            for r in range(n_rec):
+                for i in range(r * every, (r + 1) * every):
                     s_i = plate_v[i]
                     mu_next = rule(p_now, v_now, s_i, s_prev)
                     if mu_next != mu:
@@ -263,41 +282,53 @@ class PymunkEngine(Engine):
                     step(dt)
                     p_now, v_now, s_prev = get_position(block).x, get_velocity(block).x, s_i
                 each_arbiter(cspace, collect, batch)
-                x[r], v[r] = p_now + v_now * lead, v_now
-            meta["coefficient_switches"] = switches
-            meta["switch_check"] = self.switch_check
+                x.append(p_now + v_now * lead)
+                v.append(v_now)
+            self.mu, self.switches = mu, switches
+            self.p_now, self.v_now, self.s_prev = p_now, v_now, s_prev
         else:
-            for r in range(1, n_rec + 1):
-                for i in range((r - 1) * every, r * every):
+            for r in range(n_rec):
+                for i in range(r * every, (r + 1) * every):
                     set_velocity(plate, (plate_v[i], 0.0))
                     set_force(block, load)
                     step(dt)
                 p_vec, v_now = get_position(block), get_velocity(block).x
                 each_arbiter(cspace, collect, batch)
-                x[r], v[r] = p_vec.x + v_now * lead, v_now
-
-        meta["settings"] = {
-            "iterations": model.space.iterations,
-            "collision_slop": model.space.collision_slop,
-            "collision_bias": model.space.collision_bias,
-        }
-        if impulses.num != 2 * n_rec:
-            return Trajectory.failed(
-                s,
-                f"contact lost: {impulses.num // 2} contact records for {n_rec} recorded steps",
-                meta=meta,
+                x.append(p_vec.x + v_now * lead)
+                v.append(v_now)
+        self.records = records
+        if impulses.num != 2 * n_rec and not self.lost:
+            self.lost = (
+                f"contact lost: {impulses.num // 2} contact records for {n_rec} recorded steps"
             )
         j = np.frombuffer(ffi.buffer(impulses.arr, 8 * impulses.num), dtype=np.float64)
+        self.jx.append(j.copy())
+        self.secant.append(secant[every - 1 :: every])
+
+    def trajectory(self) -> Trajectory:
+        s, spec, meta = self.spec.scenario, self.spec, self.meta
+        space = self.model.space
+        meta["settings"] = {
+            "iterations": space.iterations,
+            "collision_slop": space.collision_slop,
+            "collision_bias": space.collision_bias,
+        }
+        if self.rule is not None:
+            meta["coefficient_switches"] = self.switches
+        if self.lost:
+            return Trajectory.failed(s, self.lost, meta=meta)
+        j = np.concatenate(self.jx)
         jx, jy = j[0::2], j[1::2]
         side = np.where(jy < 0.0, -1.0, 1.0)  # the impulse on the block pushes it up
-        friction, normal = side * jx / dt, np.abs(jy) / dt
-        t_rec = t[::every]
-        v_b = np.concatenate([s.plate_velocity(t_rec[:1]), secant[every - 1 :: every]])
+        friction, normal = side * jx / spec.dt, np.abs(jy) / spec.dt
+        every = spec.record_every
+        t_rec = np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt
+        v_b = np.concatenate([s.plate_velocity(t_rec[:1]), *self.secant])
         return Trajectory(
             scenario=s,
             t=t_rec,
-            x=np.asarray(x),
-            v=np.asarray(v),
+            x=np.asarray(self.x),
+            v=np.asarray(self.v),
             x_b=s.plate_position(t_rec),
             v_b=v_b,
             # The start has no step yet: it repeats the forces of the first recorded step.

@@ -156,6 +156,72 @@ def test_record_every_keeps_every_nth_step(
     np.testing.assert_allclose(thin.v[:n], full.v[::every][:n], rtol=0, atol=V_TOL)
 
 
+#: Where a chunked run is stopped and resumed, in units of T_END: off the record grid
+#: (0.37), twice at the same time (0.1: no step), and at the end.
+CHUNKS = (0.1, 0.1, 0.37, 0.6, 1.0)
+
+
+def _chunked(name: str, mode: str, profile: str, record_every: int = 1) -> Trajectory:
+    """The run of `_run`, advanced in the chunks of `CHUNKS` (`Engine.start`)."""
+    with _engine(name).start(
+        SCENARIO, dt=DT, friction=mode, profile=profile, record_every=record_every
+    ) as run:
+        for share in CHUNKS:
+            traj = run.advance(share * T_END)
+            assert traj.ok, traj.message
+    return traj
+
+
+def _assert_same_run(one: Trajectory, chunked: Trajectory) -> None:
+    for key in ARRAYS + OPTIONAL:
+        a, b = getattr(one, key), getattr(chunked, key)
+        assert (a is None) == (b is None), key
+        if a is not None:
+            np.testing.assert_array_equal(a, b, err_msg=key)
+    assert chunked.meta == one.meta
+    assert chunked.run.steps == one.run.steps
+
+
+@pytest.mark.parametrize(("name", "mode", "profile"), CASES)
+def test_chunked_run_is_the_one_shot_run(
+    runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
+) -> None:
+    """Resumable: a run advanced in chunks, each continuing from the engine's own state,
+    is the one-shot run bit for bit (the same steps in the same order; no rebuild from
+    (x, v)), its meta and step count included."""
+    _assert_same_run(_plain(runs, name, mode, profile), _chunked(name, mode, profile))
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_chunked_thinned_run_is_the_one_shot_run(name: str) -> None:
+    """The same with every 3rd step kept, chunks ending off the record grid (the run
+    resumes at its last recorded step, past the time asked)."""
+    mode = _engine(name).default_friction
+    one = _run(name, mode, "tuned", record_every=3)
+    _assert_same_run(one, _chunked(name, mode, "tuned", record_every=3))
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_run_advance_checks_and_closes(name: str) -> None:
+    """`Run.advance` refuses a bad t_end (like `simulate`), takes no step when the run is
+    there already, and a closed run refuses to go on."""
+    engine = _engine(name)
+    run = engine.start(SCENARIO, dt=DT)
+    with run:
+        first = run.advance(0.2 * T_END)
+        for bad in (0.0, -1.0, float("nan"), float("inf")):
+            with pytest.raises(ValueError, match="t_end must be"):
+                run.advance(bad)
+        again = run.advance(0.1 * T_END)
+        np.testing.assert_array_equal(again.x, first.x)
+        planned = engine.run_spec(SCENARIO, t_end=0.2 * T_END, dt=DT).steps
+        assert again.run.steps == first.run.steps == planned
+    with pytest.raises(RuntimeError, match="closed"):
+        run.advance(T_END)
+    with pytest.raises(ValueError, match="dt must be in"):
+        engine.start(SCENARIO, dt=0.0)
+
+
 @pytest.mark.parametrize("name", list(REGISTRY))
 def test_bad_input_is_a_value_error(name: str) -> None:
     """`Engine.simulate` checks its arguments once for every adapter (`Engine.run_spec`)."""
