@@ -16,7 +16,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine, get
+from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine, Run, get
 from reference import RunInfo, Scenario, Trajectory
 
 from .files import InputError
@@ -96,6 +96,12 @@ class EngineRun:
             )
         except ValueError as exc:
             raise InputError(str(exc), field=str(exc).split(" ", 1)[0]) from None
+
+    def start(self, scenario: Scenario, *, x0: float | None = None, v0: float | None = None) -> Run:
+        """Start a resumable run of the engine on ``scenario`` at t = 0 (`engines.Engine.start`)."""
+        return self.engine.start(
+            scenario, dt=self.dt, x0=x0, v0=v0, friction=self.friction, profile=self.profile
+        )
 
     def simulate(
         self,

@@ -5,7 +5,7 @@
 
 from __future__ import annotations
 
-from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, RunSpec
+from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, Run, RunSpec
 from .bullet_adapter import BulletEngine
 from .dart_adapter import DartEngine
 from .drake_adapter import DrakeContinuous, DrakeDiscrete
@@ -36,4 +36,13 @@ def get(name: str) -> Engine:
         raise ValueError(f"engine must be one of {sorted(REGISTRY)}, got {name!r}") from None
 
 
-__all__ = ["FRICTION_MODES", "PROFILES", "REGISTRY", "Capabilities", "Engine", "RunSpec", "get"]
+__all__ = [
+    "FRICTION_MODES",
+    "PROFILES",
+    "REGISTRY",
+    "Capabilities",
+    "Engine",
+    "Run",
+    "RunSpec",
+    "get",
+]

@@ -7,6 +7,11 @@ from them too) and each state's long-term regime is named by the Poincare classi
 sections of an engine's samples (`engine_long_term`). One state of one cell is one row,
 labelled by its ``source``: ``"reference"``, or the `EngineRun.slug` of an engine run.
 
+An engine state runs in chunks of `CHUNK_PERIODS` surface periods (a resumable
+`engines.Run`, each chunk continuing from the engine's own state) and stops once its
+sections settle by that classifier (`engine_state`); one that never settles runs the
+whole horizon. Every row says how many periods its state ran (``periods_run``).
+
 What the rows say against the paper's regions is `compare.atlas.analysis`; the sweep that
 runs them on Dask and stores them is `compare.atlas.sweep`.
 """
@@ -34,6 +39,7 @@ from ..files import InputError
 
 __all__ = [
     "AXIS_BOUNDS",
+    "CHUNK_PERIODS",
     "ENGINE_TOL",
     "INITIAL_STATES",
     "LABELS",
@@ -43,6 +49,7 @@ __all__ = [
     "cell_states",
     "engine_long_term",
     "engine_rows",
+    "engine_state",
     "failed_rows",
     "initial_state",
     "reference_rows",
@@ -66,6 +73,11 @@ SETTLED = ("stick", "slide", "stick-slip")
 #: their sections cannot repeat more tightly than that; a repeat or a geometric tail
 #: within it settles the regime's name, which is all the atlas compares.
 ENGINE_TOL = 1e-3
+#: Surface periods an engine state runs between two looks at its sections (early stop).
+#: Each look classifies the whole run so far (the segmentation is global), which costs
+#: a few per cent of the stepping at 5 periods a chunk; most states that settle do so
+#: within 10-20 periods, so a finer chunk would save little stepping.
+CHUNK_PERIODS = 5
 #: Grid axes are at most this long (a 10^6-cell grid is a typo, not a study).
 MAX_AXIS = 2000
 #: The range of each axis where its numbers keep a meaning in float64 (16 digits), and why.
@@ -107,6 +119,7 @@ ROW_COLUMNS: dict[str, type] = {
     "stick_fraction": float,
     "reversals_per_period": float,
     "settled_by": str,
+    "periods_run": int,
     "error": str,
     "wall_time": float,
 }
@@ -211,8 +224,9 @@ def cell_states(
     return [(state, x0v0) for state, x0v0 in found if x0v0 is not None]
 
 
-#: What classifies one initial state (x0, v0): its long-term response, or None and why not.
-Classifier = Callable[[float | None, float | None], tuple[LongTerm | None, str]]
+#: What classifies one initial state (x0, v0): its long-term response, or None and why not,
+#: and the surface periods it ran.
+Classifier = Callable[[float | None, float | None], tuple[LongTerm | None, str, int]]
 
 
 def _state_rows(
@@ -236,24 +250,29 @@ def _state_rows(
         x, v = scenario.initial_state(*x0v0)
         start = time.perf_counter()
         try:
-            lt, error = of_state(*x0v0)
+            lt, error, ran = of_state(*x0v0)
         except Exception as exc:  # a failing state is a row, not a failed sweep
-            lt, error = None, f"{type(exc).__name__}: {exc}"
+            lt, error, ran = None, f"{type(exc).__name__}: {exc}", 0
         rows.append(
             head
             | {"state": state, "x0": x / scenario.x_s, "v0": v / (scenario.x_s * scenario.omega_n)}
             | config
-            | result_columns(lt, error, time.perf_counter() - start)
+            | result_columns(lt, error, time.perf_counter() - start, ran)
         )
     return rows
 
 
-def result_columns(lt: LongTerm | None, error: str, wall: float) -> dict[str, Any]:
-    """The result columns of a row: ``lt``'s, or regime ``"failed"`` with ``error``."""
+def result_columns(
+    lt: LongTerm | None, error: str, wall: float, periods_run: int
+) -> dict[str, Any]:
+    """The result columns of a row: ``lt``'s, or regime ``"failed"`` with ``error``;
+    ``periods_run`` surface periods followed (for a failed state, those run before it
+    failed; 0 where nothing ran)."""
     if lt is None:
         return {"regime": "failed", "period_multiple": 0, "settled_after": -1,
                 "stick_fraction": math.nan, "reversals_per_period": math.nan,
-                "settled_by": "", "error": error, "wall_time": wall}  # fmt: skip
+                "settled_by": "", "periods_run": periods_run, "error": error,
+                "wall_time": wall}  # fmt: skip
     return {
         "regime": lt.regime,
         "period_multiple": lt.period_multiple,
@@ -261,6 +280,7 @@ def result_columns(lt: LongTerm | None, error: str, wall: float) -> dict[str, An
         "stick_fraction": lt.stick_fraction,
         "reversals_per_period": lt.reversals_per_period,
         "settled_by": lt.settled_by,
+        "periods_run": periods_run,
         "error": "",
         "wall_time": wall,
     }
@@ -296,9 +316,9 @@ def reference_rows(
     """
 
     def classify(scenario: Scenario) -> Classifier:
-        def of_state(x0: float | None, v0: float | None) -> tuple[LongTerm | None, str]:
+        def of_state(x0: float | None, v0: float | None) -> tuple[LongTerm | None, str, int]:
             lt = long_term(scenario, x0=x0, v0=v0, max_periods=periods, max_multiple=max_multiple)
-            return lt, ""
+            return lt, "", len(lt.sections) - 1
 
         return of_state
 
@@ -330,7 +350,7 @@ def failed_rows(
     """
 
     def classify(scenario: Scenario) -> Classifier:
-        return lambda x0, v0: (None, error)
+        return lambda x0, v0: (None, error, 0)
 
     rows = _state_rows(source, cell, eta, states, config, classify)
     return [row | {"wall_time": math.nan} for row in rows]
@@ -374,6 +394,39 @@ def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
     )  # fmt: skip
 
 
+def engine_state(
+    run: EngineRun,
+    scenario: Scenario,
+    x0: float | None,
+    v0: float | None,
+    *,
+    periods: int,
+    max_multiple: int = 8,
+    early_stop: bool = True,
+) -> tuple[LongTerm | None, str, int]:
+    """The long-term regime of one engine state (`engine_long_term`), the engine's
+    message when its run failed, and the surface periods it ran.
+
+    With ``early_stop`` the run goes `CHUNK_PERIODS` periods at a time (one resumable
+    `engines.Run`: each chunk continues from the engine's own state, so the samples are
+    those of one long run) and stops at the first chunk end where the whole run so far
+    has settled -- the regime the classifier names for a run of that many periods, as
+    for a one-shot run of that length; a state that never settles runs all ``periods``.
+    Without, it runs all ``periods`` and is classified once.
+    """
+    step = CHUNK_PERIODS if early_stop else periods
+    with run.start(scenario, x0=x0, v0=v0) as engine_run:
+        ran = 0
+        while True:
+            ran = min(ran + step, periods)
+            traj = engine_run.advance(ran * scenario.period_b)
+            if not traj.ok:
+                return None, traj.message, ran
+            lt = engine_long_term(traj, max_multiple=max_multiple)
+            if ran == periods or lt.regime != "not settled":
+                return lt, "", ran
+
+
 def engine_rows(
     run: EngineRun,
     eta: float,
@@ -382,19 +435,21 @@ def engine_rows(
     periods: int,
     states: tuple[str, ...] = tuple(INITIAL_STATES),
     max_multiple: int = 8,
+    early_stop: bool = True,
 ) -> list[dict[str, Any]]:
     """One engine run's rows for one cell (i_omega, i_alpha, Omega, alpha).
 
-    The engine runs ``periods`` surface periods from each state; a crash or a NaN (a
-    failed `Trajectory`) becomes a row with regime ``"failed"`` and the engine's message.
+    The engine runs each state up to ``periods`` surface periods, stopping once it has
+    settled where ``early_stop`` (`engine_state`); a crash or a NaN (a failed
+    `Trajectory`) becomes a row with regime ``"failed"`` and the engine's message.
     """
 
     def classify(scenario: Scenario) -> Classifier:
-        def of_state(x0: float | None, v0: float | None) -> tuple[LongTerm | None, str]:
-            traj = run.simulate(scenario, t_end=periods * scenario.period_b, x0=x0, v0=v0)
-            if not traj.ok:
-                return None, traj.message
-            return engine_long_term(traj, max_multiple=max_multiple), ""
+        def of_state(x0: float | None, v0: float | None) -> tuple[LongTerm | None, str, int]:
+            return engine_state(
+                run, scenario, x0, v0, periods=periods, max_multiple=max_multiple,
+                early_stop=early_stop,
+            )  # fmt: skip
 
         return of_state
 

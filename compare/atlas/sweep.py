@@ -81,7 +81,11 @@ ROW_SCHEMA = pa.schema(
 
 @dataclass(frozen=True)
 class Sweep:
-    """What an atlas computes: the grid, the engines, the horizon and the initial states."""
+    """What an atlas computes: the grid, the engines, the horizon and the initial states.
+
+    ``early_stop``: an engine state stops once its sections settle (`engine_state`),
+    else it runs all ``periods``.
+    """
 
     eta: float
     omega: Axis
@@ -90,6 +94,7 @@ class Sweep:
     periods: int = 50
     states: tuple[str, ...] = tuple(INITIAL_STATES)
     max_multiple: int = 8
+    early_stop: bool = True
 
     def validate(self) -> None:
         """Check every field.
@@ -214,6 +219,7 @@ def run_task(task: Task, sweep: Sweep) -> list[dict[str, Any]]:
             periods=sweep.periods,
             states=sweep.states,
             max_multiple=sweep.max_multiple,
+            early_stop=sweep.early_stop,
         )
     return rows
 

@@ -29,7 +29,7 @@ from typer.core import TyperGroup
 from reference import REFERENCE, Solution, solve
 from reference.scenario import WIPER
 
-from ..atlas.cells import INITIAL_STATES, Axis
+from ..atlas.cells import CHUNK_PERIODS, INITIAL_STATES, Axis
 from ..atlas.outputs import write_outputs
 from ..atlas.sweep import CELLS_DIR, SPEC_NAME, Sweep, check_resumable, run_sweep
 from ..cluster import ClusterInterrupted, check_workers
@@ -745,6 +745,14 @@ def sweep_command(
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue the sweep in --out; skip finished cells.")
     ] = False,
+    no_early_stop: Annotated[
+        bool,
+        typer.Option(
+            "--no-early-stop",
+            help="Run every engine state all --periods (default: stop once its sections "
+            f"settle, checked every {CHUNK_PERIODS} periods).",
+        ),
+    ] = False,
     force: ForceOpt = False,
     no_limit: NoLimitOpt = False,
 ) -> None:
@@ -761,6 +769,7 @@ def sweep_command(
             engines=_sweep_engines(engines, friction, profile or ["tuned"], dt or [1e-5]),
             periods=periods,
             states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
+            early_stop=not no_early_stop,
         )
         sweep.validate()
         check_workers(workers)
