@@ -277,7 +277,8 @@ def sweep_cost(sweep: Sweep, tasks: Iterable[Task] | None = None) -> SweepCost:
     grid, so a grid of millions of cells is estimated in a moment).
 
     An engine task runs every initial state that exists in its cell (the sliding cycle's
-    where alpha >= g0, eq. 22), ``periods`` surface periods each (`run_seconds`); a
+    where alpha >= g0, eq. 22), ``periods`` surface periods each (`run_seconds`: an
+    upper bound where ``sweep.early_stop`` stops a state once it has settled); a
     reference cell costs `REFERENCE_CELL_SECONDS`, scaled by its states and by ``periods``
     over 50 where more (an upper bound: a cell that settles stops early).
     """

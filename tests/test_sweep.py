@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 from matplotlib.image import imread
 
-from compare.atlas.cells import Axis, reference_rows
+from compare.atlas.cells import CHUNK_PERIODS, Axis, reference_rows
 from compare.atlas.figures import regime_figure
 from compare.atlas.sweep import (
     CELLS_DIR,
@@ -362,6 +362,31 @@ def test_tasks_without_rows_are_stored_and_resumed(tmp_path):
                            text=True)  # fmt: skip
     assert again.returncode == 0, again.stderr
     assert {p: p.stat().st_mtime_ns for p in files.values()} == mtimes
+
+
+def test_no_early_stop_is_part_of_the_sweep(tmp_path):
+    """--no-early-stop runs every engine state the whole horizon (the rows say how long),
+    is recorded in sweep.json, and a resume without it is refused as another sweep; by
+    default a state that sticks at once stops after one chunk."""
+    args = ("--eta", "0.85", "--omega", "0.6:0.7:1", "--alpha", "1:1.2:1", "--states", "rest",
+            "--periods", "10", "--engines", "pymunk", "--workers", "1")  # fmt: skip
+    full, early = tmp_path / "full", tmp_path / "early"
+    done = subprocess.run(_cli(*args, "--no-early-stop", "--out", str(full)),
+                          capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert json.loads((full / SPEC_NAME).read_text())["early_stop"] is False
+    again = subprocess.run(_cli(*args, "--out", str(full), "--resume"), capture_output=True,
+                           text=True)  # fmt: skip
+    assert again.returncode == 2
+    assert "differs in early_stop" in again.stderr
+    done = subprocess.run(_cli(*args, "--out", str(early)), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((early / SPEC_NAME).read_text())["early_stop"] is True
+    ran = {}
+    for out in (full, early):
+        rows = load_rows(out).set_index("source")
+        ran[out.name] = rows.loc["pymunk_switch_tuned_1e-05", ["regime", "periods_run"]].tolist()
+    assert ran == {"full": ["stick", 10], "early": ["stick", CHUNK_PERIODS]}
 
 
 def test_close_steps_are_two_sources(tmp_path):

@@ -669,8 +669,9 @@ def _note_sweep_cost(
         time = f"{describe(cost.seconds)}, shared by the scheduler's workers"
     else:
         time = describe(cost.seconds / n, workers=n)
+    bound = ", at most: engine states stop once settled" if sweep.early_stop and cost.runs else ""
     typer.echo(f"note: {cost.runs} engine runs, {time} (with the exact reference of "
-               f"{cost.cells} cells)", err=True)  # fmt: skip
+               f"{cost.cells} cells){bound}", err=True)  # fmt: skip
 
 
 @app.command("sweep", short_help="Regime atlas over (Omega, alpha) at one eta.")
