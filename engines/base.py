@@ -11,6 +11,7 @@ chunk: `Run`); an adapter only builds its model in `Engine._start` and steps it 
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import importlib.util
 import math
@@ -328,10 +329,7 @@ class Engine(ABC):
     @property
     def version(self) -> str:
         """Installed version of the engine package, or ``"not installed"``."""
-        try:
-            return importlib.metadata.version(self.distribution)
-        except importlib.metadata.PackageNotFoundError:
-            return "not installed"
+        return _installed_version(self.distribution)
 
     @property
     def default_friction(self) -> str:
@@ -567,7 +565,7 @@ class Stepper(ABC):
     def trajectory(self) -> Trajectory:
         """Every sample so far, t = 0 to the last, with ``meta`` (rule 7)."""
 
-    def close(self) -> None:  # noqa: B027 -- most engines free their model with it
+    def close(self) -> None:  # noqa: B027 -- optional: for a model held outside Python
         """Release the model (rule 12); by default there is nothing to release."""
 
 
@@ -669,6 +667,16 @@ class Run:
         self._failed = Trajectory.failed(self.spec.scenario, message, run=info, meta=meta)
         self.close()
         return self._failed
+
+
+@functools.cache
+def _installed_version(distribution: str) -> str:
+    """The installed version of ``distribution`` (read once: reading the package metadata
+    costs ~10 ms, more than a short engine run), or ``"not installed"``."""
+    try:
+        return importlib.metadata.version(distribution)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
 
 
 def _check_t_end(t_end: float) -> None:

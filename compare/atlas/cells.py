@@ -49,6 +49,7 @@ __all__ = [
     "cell_states",
     "engine_long_term",
     "engine_rows",
+    "engine_sections",
     "engine_state",
     "failed_rows",
     "initial_state",
@@ -356,6 +357,43 @@ def failed_rows(
     return [row | {"wall_time": math.nan} for row in rows]
 
 
+def engine_sections(traj: Trajectory) -> NDArray[np.float64]:
+    """The Poincare sections of an engine run: its dimensionless (x / x_s, x' / (x_s
+    omega)) at t = k T_b for every whole surface period k = 0..n it spans, interpolated
+    linearly between samples (O(dt^2) for x).
+
+    Raises
+    ------
+    ValueError
+        When the run spans less than one surface period.
+    """
+    s = traj.scenario
+    period = s.period_b
+    n = int(np.floor(traj.t[-1] / period + 1e-9))
+    if n < 1:
+        raise ValueError(f"traj must span at least one surface period, got {traj.t[-1]:.3g} s")
+    times = period * np.arange(n + 1)
+    return np.column_stack(
+        [np.interp(times, traj.t, traj.x) / s.x_s,
+         np.interp(times, traj.t, traj.v) / (s.x_s * s.omega_n)]
+    )  # fmt: skip
+
+
+def _may_have_settled(scenario: Scenario, sections: NDArray[np.float64], max_multiple: int) -> bool:
+    """Whether the sections alone could have settled: the classifier of `engine_long_term`
+    on them with no stick recorded. Its repeat and contraction tests read the sections
+    only, and the stick counts can only veto a contraction (the regime must have stopped
+    changing), so False means `engine_long_term` says "not settled" too -- and the run's
+    segmentation, the costly part of a look, is skipped."""
+    n = len(sections) - 1
+    none = np.zeros(n)
+    lt = classify_sections(
+        scenario, sections, none, none.astype(np.int64), max_multiple=max_multiple,
+        tol=ENGINE_TOL, tol_extrap=ENGINE_TOL,
+    )  # fmt: skip
+    return lt.regime != "not settled"
+
+
 def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
     """The long-term regime of an engine run, by the reference's Poincare classifier.
 
@@ -368,14 +406,8 @@ def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
     """
     s = traj.scenario
     period = s.period_b
-    n = int(np.floor(traj.t[-1] / period + 1e-9))
-    if n < 1:
-        raise ValueError(f"traj must span at least one surface period, got {traj.t[-1]:.3g} s")
-    times = period * np.arange(n + 1)
-    sections = np.column_stack(
-        [np.interp(times, traj.t, traj.x) / s.x_s,
-         np.interp(times, traj.t, traj.v) / (s.x_s * s.omega_n)]
-    )  # fmt: skip
+    sections = engine_sections(traj)
+    n = len(sections) - 1
     codes = segment(traj).codes.astype(np.int64)
     stuck = codes == STICK
     which = np.minimum((traj.t / period + 1e-9).astype(np.int64), n)  # period of each sample
@@ -412,7 +444,8 @@ def engine_state(
     those of one long run) and stops at the first chunk end where the whole run so far
     has settled -- the regime the classifier names for a run of that many periods, as
     for a one-shot run of that length; a state that never settles runs all ``periods``.
-    Without, it runs all ``periods`` and is classified once.
+    Without, it runs all ``periods`` and is classified once. A look whose sections alone
+    cannot have settled (`_may_have_settled`) skips the classification.
     """
     step = CHUNK_PERIODS if early_stop else periods
     with run.start(scenario, x0=x0, v0=v0) as engine_run:
@@ -422,6 +455,10 @@ def engine_state(
             traj = engine_run.advance(ran * scenario.period_b)
             if not traj.ok:
                 return None, traj.message, ran
+            if ran < periods and not _may_have_settled(
+                scenario, engine_sections(traj), max_multiple
+            ):
+                continue
             lt = engine_long_term(traj, max_multiple=max_multiple)
             if ran == periods or lt.regime != "not settled":
                 return lt, "", ran
