@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from compare.atlas import cells
 from compare.atlas.analysis import cell_verdicts, confusion, engine_agreement
 from compare.atlas.cells import (
     CHUNK_PERIODS,
@@ -13,6 +14,7 @@ from compare.atlas.cells import (
     Axis,
     engine_long_term,
     engine_rows,
+    engine_sections,
     engine_state,
     initial_state,
     reference_rows,
@@ -140,6 +142,25 @@ def test_engine_state_stops_once_settled():
     full, _, ran = engine_state(run, s, None, None, periods=3 * CHUNK_PERIODS, early_stop=False)
     assert ran == 3 * CHUNK_PERIODS and full is not None and full.regime == "stick"
     assert len(full.sections) == 3 * CHUNK_PERIODS + 1
+
+
+@pytest.mark.parametrize(("omega", "alpha", "state"), [(0.6, 1.0, "still"), (2.5, 15.0, "rest")])
+def test_a_skipped_look_is_one_that_does_not_settle(omega, alpha, state):
+    """`engine_state` skips the classification of a look whose sections alone cannot have
+    settled: at every period of a run that sticks after a transient and of one that never
+    settles, such a look is one the full classifier calls "not settled" (the skip saves
+    time, never a stop)."""
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=0.85)
+    x0, v0 = initial_state(s, state)  # type: ignore[misc]
+    looks = []
+    with EngineRun("pymunk", "switch").start(s, x0=x0, v0=v0) as run:
+        for k in range(1, 13):
+            traj = run.advance(k * s.period_b)
+            may = cells._may_have_settled(s, engine_sections(traj), 8)
+            settled = engine_long_term(traj).regime != "not settled"
+            assert may or not settled, k
+            looks.append(settled)
+    assert any(looks) == (omega == 0.6)  # both kinds of look are covered
 
 
 def test_engine_state_that_never_settles_runs_the_horizon():
