@@ -91,13 +91,13 @@ class RunSpec:
     @property
     def steps(self) -> int:
         """Number of steps of size dt to reach t_end (the last one may end past it)."""
-        return steps_to(self.t_end, self.dt)
+        return _steps_to(self.t_end, self.dt)
 
     def records_to(self, t_end: float) -> int:
         """Recorded intervals after the start that reach ``t_end``: the steps to it,
         rounded up to whole intervals of ``record_every`` steps (the last sample may lie
         past it)."""
-        return -(-steps_to(t_end, self.dt) // self.record_every)
+        return -(-_steps_to(t_end, self.dt) // self.record_every)
 
     @property
     def mu_start(self) -> float:
@@ -106,7 +106,7 @@ class RunSpec:
         return s.mu_k if self.friction == "kinetic" else s.mu_s
 
 
-def steps_to(t_end: float, dt: float) -> int:
+def _steps_to(t_end: float, dt: float) -> int:
     """Number of steps of size ``dt`` from t = 0 to reach ``t_end`` (the last one may end
     past it)."""
     return int(np.ceil(t_end / dt - 1e-9))
