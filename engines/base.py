@@ -604,11 +604,6 @@ class Run:
             self._fail(f"{type(exc).__name__}: {exc}", planned)
         self._wall += time.perf_counter() - start
 
-    @property
-    def ok(self) -> bool:
-        """False once the run has failed."""
-        return self._failed is None
-
     def advance(self, t_end: float) -> Trajectory:
         """Step on to ``t_end`` [s] (no step where the run is there already) and return
         the whole run so far, t = 0 to its last sample (within ``record_every`` steps of

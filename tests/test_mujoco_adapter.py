@@ -226,3 +226,9 @@ def test_an_unstable_run_is_failed_with_mujocos_warning(
     assert run.status == "failed"
     assert run.message.startswith("MuJoCo: Nan, Inf or huge value in ")
     assert "The simulation is unstable" in run.message and "warning" in run.message
+    # in chunks, the chunk where MuJoCo warns fails the run, and it goes no further
+    with REGISTRY[name].start(s, dt=DT, friction=friction) as chunked:
+        trajs = [chunked.advance(k * 0.02 * s.period_b) for k in range(1, 6)]
+    failed = [t for t in trajs if not t.ok]
+    assert failed and failed[0].message.startswith("MuJoCo: Nan, Inf or huge value in ")
+    assert all(t is failed[0] for t in failed)  # advanced no further
