@@ -10,6 +10,7 @@ from compare.atlas import cells
 from compare.atlas.analysis import cell_verdicts, confusion, engine_agreement
 from compare.atlas.cells import (
     CHUNK_PERIODS,
+    FIRST_LOOKS,
     INITIAL_STATES,
     Axis,
     engine_long_term,
@@ -125,23 +126,27 @@ def test_engine_rows_run_the_real_engine():
 
 
 def test_engine_state_stops_once_settled():
-    """A state that sticks from the start (region 1) stops at the first look, after
-    `CHUNK_PERIODS` periods, with the classification of a one-shot run of that length
-    (the chunked run is that run: tests/test_engine_registry.py); without early stop it
-    runs the whole horizon to the same regime."""
+    """A state that sticks after a transient (region 1) stops at the first look where its
+    run has settled, with the classification of a one-shot run of that length (the chunked
+    run is that run: tests/test_engine_registry.py), one period after a one-shot run
+    that has not; without early stop it runs the whole horizon to the same regime."""
     run = EngineRun("pymunk", "switch")
     s = Scenario.from_dimensionless(alpha=1.0, Omega=0.6, eta=0.85)
-    lt, error, ran = engine_state(run, s, None, None, periods=3 * CHUNK_PERIODS)
-    assert (lt is not None, error, ran) == (True, "", CHUNK_PERIODS)
-    one_shot = engine_long_term(run.simulate(s, t_end=CHUNK_PERIODS * s.period_b))
+    x0, v0 = initial_state(s, "still")  # type: ignore[misc]
+    periods = FIRST_LOOKS + 2 * CHUNK_PERIODS
+    lt, error, ran = engine_state(run, s, x0, v0, periods=periods)
+    assert lt is not None and error == "" and 1 < ran <= FIRST_LOOKS  # looked every period
+    one_shot = engine_long_term(run.simulate(s, t_end=ran * s.period_b, x0=x0, v0=v0))
     assert (lt.regime, lt.period_multiple, lt.settled_after) == (
         one_shot.regime, one_shot.period_multiple, one_shot.settled_after
     )  # fmt: skip
     np.testing.assert_array_equal(lt.sections, one_shot.sections)
     assert lt.regime == "stick"
-    full, _, ran = engine_state(run, s, None, None, periods=3 * CHUNK_PERIODS, early_stop=False)
-    assert ran == 3 * CHUNK_PERIODS and full is not None and full.regime == "stick"
-    assert len(full.sections) == 3 * CHUNK_PERIODS + 1
+    before = run.simulate(s, t_end=(ran - 1) * s.period_b, x0=x0, v0=v0)
+    assert engine_long_term(before).regime == "not settled"
+    full, _, ran = engine_state(run, s, x0, v0, periods=periods, early_stop=False)
+    assert ran == periods and full is not None and full.regime == "stick"
+    assert len(full.sections) == periods + 1
 
 
 @pytest.mark.parametrize(("omega", "alpha", "state"), [(0.6, 1.0, "still"), (2.5, 15.0, "rest")])
@@ -165,12 +170,13 @@ def test_a_skipped_look_is_one_that_does_not_settle(omega, alpha, state):
 
 def test_engine_state_that_never_settles_runs_the_horizon():
     """A slide from rest at Omega 2.5, alpha 15 approaches its cycle too slowly to settle
-    in 7 periods (a horizon off the chunk grid): it runs exactly 7, the row says so."""
+    in 17 periods (a horizon off the look grid): it runs exactly 17, the row says so."""
     run = EngineRun("pymunk", "switch")
-    rows = engine_rows(run, 0.85, (0, 0, 2.5, 15.0), periods=7, states=("rest",))
-    assert (rows[0]["regime"], rows[0]["periods_run"]) == ("not settled", 7)
-    ref = reference_rows(0.85, [(0, 0, 2.5, 15.0)], periods=7, states=("rest",))
-    assert ref[0]["periods_run"] == 7  # the reference did not settle either: its 7 periods
+    periods = FIRST_LOOKS + CHUNK_PERIODS + 2
+    rows = engine_rows(run, 0.85, (0, 0, 2.5, 15.0), periods=periods, states=("rest",))
+    assert (rows[0]["regime"], rows[0]["periods_run"]) == ("not settled", periods)
+    ref = reference_rows(0.85, [(0, 0, 2.5, 15.0)], periods=periods, states=("rest",))
+    assert ref[0]["periods_run"] == periods  # nor did the reference: it ran them all
 
 
 def test_engine_failure_is_a_row_with_the_error():

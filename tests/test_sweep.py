@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 from matplotlib.image import imread
 
-from compare.atlas.cells import CHUNK_PERIODS, Axis, reference_rows
+from compare.atlas.cells import Axis, reference_rows
 from compare.atlas.figures import regime_figure
 from compare.atlas.sweep import (
     CELLS_DIR,
@@ -367,7 +367,7 @@ def test_tasks_without_rows_are_stored_and_resumed(tmp_path):
 def test_no_early_stop_is_part_of_the_sweep(tmp_path):
     """--no-early-stop runs every engine state the whole horizon (the rows say how long),
     is recorded in sweep.json, and a resume without it is refused as another sweep; by
-    default a state that sticks at once stops after one chunk."""
+    default a state that sticks at once stops at an early look."""
     args = ("--eta", "0.85", "--omega", "0.6:0.7:1", "--alpha", "1:1.2:1", "--states", "rest",
             "--periods", "10", "--engines", "pymunk", "--workers", "1")  # fmt: skip
     full, early = tmp_path / "full", tmp_path / "early"
@@ -386,7 +386,8 @@ def test_no_early_stop_is_part_of_the_sweep(tmp_path):
     for out in (full, early):
         rows = load_rows(out).set_index("source")
         ran[out.name] = rows.loc["pymunk_switch_tuned_1e-05", ["regime", "periods_run"]].tolist()
-    assert ran == {"full": ["stick", 10], "early": ["stick", CHUNK_PERIODS]}
+    assert ran["full"] == ["stick", 10]
+    assert ran["early"][0] == "stick" and ran["early"][1] < 10
 
 
 def test_close_steps_are_two_sources(tmp_path):

@@ -7,10 +7,11 @@ from them too) and each state's long-term regime is named by the Poincare classi
 sections of an engine's samples (`engine_long_term`). One state of one cell is one row,
 labelled by its ``source``: ``"reference"``, or the `EngineRun.slug` of an engine run.
 
-An engine state runs in chunks of `CHUNK_PERIODS` surface periods (a resumable
-`engines.Run`, each chunk continuing from the engine's own state) and stops once its
-sections settle by that classifier (`engine_state`); one that never settles runs the
-whole horizon. Every row says how many periods its state ran (``periods_run``).
+An engine state runs in chunks of surface periods (a resumable `engines.Run`, each chunk
+continuing from the engine's own state: every period for the first `FIRST_LOOKS`, then
+`CHUNK_PERIODS` at a time) and stops once its sections settle by that classifier
+(`engine_state`); one that never settles runs the whole horizon. Every row says how many
+periods its state ran (``periods_run``).
 
 What the rows say against the paper's regions is `compare.atlas.analysis`; the sweep that
 runs them on Dask and stores them is `compare.atlas.sweep`.
@@ -41,6 +42,7 @@ __all__ = [
     "AXIS_BOUNDS",
     "CHUNK_PERIODS",
     "ENGINE_TOL",
+    "FIRST_LOOKS",
     "INITIAL_STATES",
     "LABELS",
     "ROW_COLUMNS",
@@ -53,6 +55,7 @@ __all__ = [
     "engine_state",
     "failed_rows",
     "initial_state",
+    "look_periods",
     "reference_rows",
     "result_columns",
 ]
@@ -74,10 +77,12 @@ SETTLED = ("stick", "slide", "stick-slip")
 #: their sections cannot repeat more tightly than that; a repeat or a geometric tail
 #: within it settles the regime's name, which is all the atlas compares.
 ENGINE_TOL = 1e-3
-#: Surface periods an engine state runs between two looks at its sections (early stop).
-#: Each look classifies the whole run so far (the segmentation is global), which costs
-#: a few per cent of the stepping at 5 periods a chunk; most states that settle do so
-#: within 10-20 periods, so a finer chunk would save little stepping.
+#: Early stop: an engine state is looked at after each of its first `FIRST_LOOKS` surface
+#: periods, as the exact solver checks its sections every period (most states that stick
+#: settle within 2-4 periods, and a look at a short run costs little), then every
+#: `CHUNK_PERIODS` periods. A look whose sections alone cannot have settled costs only the
+#: run's rebuild (`_may_have_settled`); the rebuild grows with the run, hence the chunks.
+FIRST_LOOKS = 10
 CHUNK_PERIODS = 5
 #: Grid axes are at most this long (a 10^6-cell grid is a typo, not a study).
 MAX_AXIS = 2000
@@ -439,19 +444,18 @@ def engine_state(
     """The long-term regime of one engine state (`engine_long_term`), the engine's
     message when its run failed, and the surface periods it ran.
 
-    With ``early_stop`` the run goes `CHUNK_PERIODS` periods at a time (one resumable
-    `engines.Run`: each chunk continues from the engine's own state, so the samples are
+    With ``early_stop`` the run goes in chunks -- one period at a time for the first
+    `FIRST_LOOKS`, then `CHUNK_PERIODS` at a time (`look_periods`) -- of one resumable
+    `engines.Run` (each chunk continues from the engine's own state, so the samples are
     those of one long run) and stops at the first chunk end where the whole run so far
     has settled -- the regime the classifier names for a run of that many periods, as
     for a one-shot run of that length; a state that never settles runs all ``periods``.
     Without, it runs all ``periods`` and is classified once. A look whose sections alone
     cannot have settled (`_may_have_settled`) skips the classification.
     """
-    step = CHUNK_PERIODS if early_stop else periods
+    looks = look_periods(periods) if early_stop else [periods]
     with run.start(scenario, x0=x0, v0=v0) as engine_run:
-        ran = 0
-        while True:
-            ran = min(ran + step, periods)
+        for ran in looks:
             traj = engine_run.advance(ran * scenario.period_b)
             if not traj.ok:
                 return None, traj.message, ran
@@ -461,7 +465,24 @@ def engine_state(
                 continue
             lt = engine_long_term(traj, max_multiple=max_multiple)
             if ran == periods or lt.regime != "not settled":
-                return lt, "", ran
+                break
+    return lt, "", ran
+
+
+def look_periods(periods: int) -> list[int]:
+    """The run lengths [surface periods] at which an early-stopping engine state is looked
+    at: 1, 2, ..., `FIRST_LOOKS`, then every `CHUNK_PERIODS`, and ``periods`` last.
+
+    >>> look_periods(27)
+    [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 15, 20, 25, 27]
+    >>> look_periods(3)
+    [1, 2, 3]
+    """
+    looks = [
+        *range(1, FIRST_LOOKS + 1),
+        *range(FIRST_LOOKS + CHUNK_PERIODS, periods, CHUNK_PERIODS),
+    ]
+    return [k for k in looks if k < periods] + [periods]
 
 
 def engine_rows(
