@@ -29,7 +29,7 @@ from typer.core import TyperGroup
 from reference import REFERENCE, Solution, solve
 from reference.scenario import WIPER
 
-from ..atlas.cells import CHUNK_PERIODS, INITIAL_STATES, Axis
+from ..atlas.cells import CHUNK_PERIODS, FIRST_LOOKS, INITIAL_STATES, Axis
 from ..atlas.outputs import write_outputs
 from ..atlas.sweep import CELLS_DIR, SPEC_NAME, Sweep, check_resumable, run_sweep
 from ..cluster import ClusterInterrupted, check_workers
@@ -751,7 +751,8 @@ def sweep_command(
         typer.Option(
             "--no-early-stop",
             help="Run every engine state all --periods (default: stop once its sections "
-            f"settle, checked every {CHUNK_PERIODS} periods).",
+            f"settle, looked at every period up to {FIRST_LOOKS}, then every "
+            f"{CHUNK_PERIODS}).",
         ),
     ] = False,
     force: ForceOpt = False,
