@@ -6,12 +6,17 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from compare.atlas import cells
 from compare.atlas.analysis import cell_verdicts, confusion, engine_agreement
 from compare.atlas.cells import (
+    CHUNK_PERIODS,
+    FIRST_LOOKS,
     INITIAL_STATES,
     Axis,
     engine_long_term,
     engine_rows,
+    engine_sections,
+    engine_state,
     initial_state,
     reference_rows,
 )
@@ -118,6 +123,60 @@ def test_engine_rows_run_the_real_engine():
     assert rows[0]["regime"] == ref[0]["regime"] == "stick"
     assert rows[0]["source"] == "pymunk_switch_tuned_1e-05"
     assert all(r["wall_time"] > 0 and r["error"] == "" for r in rows)
+
+
+def test_engine_state_stops_once_settled():
+    """A state that sticks after a transient (region 1) stops at the first look where its
+    run has settled, with the classification of a one-shot run of that length (the chunked
+    run is that run: tests/test_engine_registry.py), one period after a one-shot run
+    that has not; without early stop it runs the whole horizon to the same regime."""
+    run = EngineRun("pymunk", "switch")
+    s = Scenario.from_dimensionless(alpha=1.0, Omega=0.6, eta=0.85)
+    x0, v0 = initial_state(s, "still")  # type: ignore[misc]
+    periods = FIRST_LOOKS + 2 * CHUNK_PERIODS
+    lt, error, ran = engine_state(run, s, x0, v0, periods=periods)
+    assert lt is not None and error == "" and 1 < ran <= FIRST_LOOKS  # looked every period
+    one_shot = engine_long_term(run.simulate(s, t_end=ran * s.period_b, x0=x0, v0=v0))
+    assert (lt.regime, lt.period_multiple, lt.settled_after) == (
+        one_shot.regime, one_shot.period_multiple, one_shot.settled_after
+    )  # fmt: skip
+    np.testing.assert_array_equal(lt.sections, one_shot.sections)
+    assert lt.regime == "stick"
+    before = run.simulate(s, t_end=(ran - 1) * s.period_b, x0=x0, v0=v0)
+    assert engine_long_term(before).regime == "not settled"
+    full, _, ran = engine_state(run, s, x0, v0, periods=periods, early_stop=False)
+    assert ran == periods and full is not None and full.regime == "stick"
+    assert len(full.sections) == periods + 1
+
+
+@pytest.mark.parametrize(("omega", "alpha", "state"), [(0.6, 1.0, "still"), (2.5, 15.0, "rest")])
+def test_a_skipped_look_is_one_that_does_not_settle(omega, alpha, state):
+    """`engine_state` skips the classification of a look whose sections alone cannot have
+    settled: at every period of a run that sticks after a transient and of one that never
+    settles, such a look is one the full classifier calls "not settled" (the skip saves
+    time, never a stop)."""
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=0.85)
+    x0, v0 = initial_state(s, state)  # type: ignore[misc]
+    looks = []
+    with EngineRun("pymunk", "switch").start(s, x0=x0, v0=v0) as run:
+        for k in range(1, 13):
+            traj = run.advance(k * s.period_b)
+            may = cells._may_have_settled(s, engine_sections(traj), 8)
+            settled = engine_long_term(traj).regime != "not settled"
+            assert may or not settled, k
+            looks.append(settled)
+    assert any(looks) == (omega == 0.6)  # both kinds of look are covered
+
+
+def test_engine_state_that_never_settles_runs_the_horizon():
+    """A slide from rest at Omega 2.5, alpha 15 approaches its cycle too slowly to settle
+    in 17 periods (a horizon off the look grid): it runs exactly 17, the row says so."""
+    run = EngineRun("pymunk", "switch")
+    periods = FIRST_LOOKS + CHUNK_PERIODS + 2
+    rows = engine_rows(run, 0.85, (0, 0, 2.5, 15.0), periods=periods, states=("rest",))
+    assert (rows[0]["regime"], rows[0]["periods_run"]) == ("not settled", periods)
+    ref = reference_rows(0.85, [(0, 0, 2.5, 15.0)], periods=periods, states=("rest",))
+    assert ref[0]["periods_run"] == periods  # nor did the reference: it ran them all
 
 
 def test_engine_failure_is_a_row_with_the_error():

@@ -28,7 +28,7 @@ from typer.core import TyperGroup
 from reference import REFERENCE, Solution, solve
 from reference.scenario import WIPER
 
-from ..atlas.cells import INITIAL_STATES, Axis
+from ..atlas.cells import CHUNK_PERIODS, FIRST_LOOKS, INITIAL_STATES, Axis
 from ..atlas.outputs import write_outputs
 from ..atlas.sweep import CELLS_DIR, SPEC_NAME, Sweep, check_resumable, run_sweep
 from ..cluster import ClusterInterrupted, check_workers
@@ -676,8 +676,9 @@ def _note_sweep_cost(
         time = f"{describe(cost.seconds)}, shared by the scheduler's workers"
     else:
         time = describe(cost.seconds / n, workers=n)
+    bound = ", at most: engine states stop once settled" if sweep.early_stop and cost.runs else ""
     typer.echo(f"note: {cost.runs} engine runs, {time} (with the exact reference of "
-               f"{cost.cells} cells)", err=True)  # fmt: skip
+               f"{cost.cells} cells){bound}", err=True)  # fmt: skip
 
 
 @app.command("sweep", short_help="Regime atlas over (Omega, alpha) at one eta.")
@@ -752,6 +753,15 @@ def sweep_command(
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue the sweep in --out; skip finished cells.")
     ] = False,
+    no_early_stop: Annotated[
+        bool,
+        typer.Option(
+            "--no-early-stop",
+            help="Run every engine state all --periods (default: stop once its sections "
+            f"settle, looked at every period up to {FIRST_LOOKS}, then every "
+            f"{CHUNK_PERIODS}).",
+        ),
+    ] = False,
     force: ForceOpt = False,
     no_limit: NoLimitOpt = False,
 ) -> None:
@@ -768,6 +778,7 @@ def sweep_command(
             engines=_sweep_engines(engines, friction, profile or ["tuned"], dt or [1e-5]),
             periods=periods,
             states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
+            early_stop=not no_early_stop,
         )
         sweep.validate()
         check_workers(workers)
