@@ -58,7 +58,7 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 
 __all__ = [
     "BLOCK_SHAPES",
@@ -278,32 +278,52 @@ class PhysxEngine(Engine):
 
         yield loop
 
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _PhysxStepper(spec, meta, self.block_shape)
+
+
+class _PhysxStepper(Stepper):
+    """A PhysX run in progress: the scene, the state the next step starts from (the
+    block's x and v before it, the last plate velocity, the coefficient in force) and the
+    samples so far, one array per `advance`."""
+
+    def __init__(self, spec: RunSpec, meta: dict[str, Any], block_shape: str) -> None:
+        self.spec, self.meta, self.block_shape = spec, meta, block_shape
+        self.model = build_model(spec, block_shape)
+        self.records = 0
+        s, block = spec.scenario, self.model.block
+        # The steps start from the engine's own (float32) state; sample 0 is the spec's.
+        self.x, self.v = float(block.entity_pose.p[0]), float(block.linear_velocity[0])
+        self.s_prev, self.friction = float(s.plate_velocity(0.0)), 0.0
+        self.rule = _switch_rule(spec) if spec.friction == "switch" else None
+        self.mu, self.switches = spec.mu_start, 0
+        x_b0, v_b0 = float(s.plate_position(0.0)), float(s.plate_velocity(0.0))
+        #: x, v, plate x and v, friction, normal: a (6, samples) array per advance.
+        self.rec = [np.array([[spec.x0], [spec.v0], [x_b0], [v_b0], [0.0], [0.0]])]
+        #: x_b(t) at the samples, one array per advance (for the plate tracking error).
+        self.x_b = [np.array([x_b0])]
+
+    def advance(self, records: int) -> None:
         import sapien
 
-        s, dt, every = spec.scenario, spec.dt, spec.record_every
-        model = build_model(spec, self.block_shape)
-        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
-        steps = n_rec * every
-        t = np.arange(steps + 1, dtype=np.float64) * dt
+        s, dt, every = self.spec.scenario, self.spec.dt, self.spec.record_every
+        first, n_rec = self.records * every, records - self.records
+        t = np.arange(first, records * every + 1, dtype=np.float64) * dt
         x_b = s.plate_position(t)
         plate_v = (np.diff(x_b) / dt).tolist()
         targets = x_b[1:].tolist()
 
+        model = self.model
         plate, block, material, step = model.plate, model.block, model.material, model.scene.step
         pose, z = sapien.Pose, model.plate_z
         k, m, load = s.stiffness, s.mass, s.load
         torque = np.zeros(3, dtype=np.float32)
-        rule = _switch_rule(spec) if spec.friction == "switch" else None
-        mu, switches = spec.mu_start, 0
+        rule, mu, switches = self.rule, self.mu, self.switches
+        x, v, s_prev, friction = self.x, self.v, self.s_prev, self.friction
 
-        rec = np.empty((6, n_rec + 1))  # x, v, x_b, v_b, friction, normal
-        rec[:, 0] = spec.x0, spec.v0, x_b[0], s.plate_velocity(0.0), 0.0, 0.0
-        # The steps start from the engine's own (float32) state; sample 0 is the spec's.
-        x, v = float(block.entity_pose.p[0]), float(block.linear_velocity[0])
-        s_prev, friction = float(s.plate_velocity(0.0)), 0.0
-        for r in range(1, n_rec + 1):
-            for i in range((r - 1) * every, r * every):
+        rec = np.empty((6, n_rec))  # x, v, x_b, v_b, friction, normal
+        for r in range(n_rec):
+            for i in range(r * every, (r + 1) * every):
                 s_i = plate_v[i]
                 if rule is not None:
                     mu_next = rule(x, v, s_i, s_prev)
@@ -327,14 +347,23 @@ class PhysxEngine(Engine):
                 friction,
                 _normal_force(model.system, dt),
             )
+        self.mu, self.switches = mu, switches
+        self.x, self.v, self.s_prev, self.friction = x, v, s_prev, friction
+        self.records = records
+        self.rec.append(rec)
+        self.x_b.append(x_b[every::every])
 
+    def trajectory(self) -> Trajectory:
+        s, spec, meta = self.spec.scenario, self.spec, self.meta
+        every = spec.record_every
+        rec = np.concatenate(self.rec, axis=1)
         # The start has no step yet: it repeats the forces of the first recorded step.
         rec[4:, 0] = rec[4:, 1]
-        track = np.abs(rec[2] - x_b[::every])
+        track = np.abs(rec[2] - np.concatenate(self.x_b))
         meta["plate_tracking_error"] = float(track.max())
         meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
         meta["normal_min"], meta["normal_max"] = float(rec[5].min()), float(rec[5].max())
-        config = model.system.config
+        config, block = self.model.system.config, self.model.block
         meta["settings"] = {
             "enable_tgs": bool(config.enable_tgs),
             "enable_pcm": bool(config.enable_pcm),
@@ -345,16 +374,16 @@ class PhysxEngine(Engine):
             "block_shape": self.block_shape,
             "block_mass": float(block.mass),
         }
-        if rule is not None:
-            meta["coefficient_switches"] = switches
+        if self.rule is not None:
+            meta["coefficient_switches"] = self.switches
         return Trajectory(
             scenario=s,
-            t=t[::every],
-            x=rec[0].copy(),
-            v=rec[1].copy(),
-            x_b=rec[2].copy(),
-            v_b=rec[3].copy(),
-            friction=rec[4].copy(),
-            normal=rec[5].copy(),
+            t=np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt,
+            x=rec[0],
+            v=rec[1],
+            x_b=rec[2],
+            v_b=rec[3],
+            friction=rec[4],
+            normal=rec[5],
             meta=meta,
         )
