@@ -54,7 +54,7 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 
 __all__ = [
     "ITERATIONS",
@@ -221,26 +221,50 @@ class Box2DEngine(Engine):
 
         yield loop
 
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _Box2DStepper(spec, meta)
+
+
+class _Box2DStepper(Stepper):
+    """A Box2D run in progress: the world, the switch's state and the samples so far.
+
+    The block's x and v before the next step, the plate velocity of the last step and
+    the coefficient in force carry over from one `advance` to the next, so a run advanced
+    in chunks takes the one-shot run's steps in its order.
+    """
+
+    def __init__(self, spec: RunSpec, meta: dict[str, Any]) -> None:
+        s = spec.scenario
+        self.spec, self.meta = spec, meta
+        self.model = build_model(spec)
+        self.rule = _switch_rule(spec) if spec.friction == "switch" else None
+        self.mu, self.switches = spec.mu_start, 0
+        self.x, self.v, self.s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
+        #: Recorded intervals taken so far.
+        self.records = 0
+        # One row per sample: x, v, x_b, v_b, and friction, normal (the start's: the first
+        # recorded step's, filled in by `trajectory`).
+        self.rows = [(spec.x0, spec.v0, float(s.plate_position(0.0)), self.s_prev)]
+        self.forces: list[tuple[float, float]] = []
+        #: Where the contact was found lost (a failed run), or "" while it holds.
+        self.lost = ""
+
+    def advance(self, records: int) -> None:
+        spec = self.spec
         s, dt, every = spec.scenario, spec.dt, spec.record_every
-        model = build_model(spec)
-        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
-        steps = n_rec * every
-        t = np.arange(steps + 1, dtype=np.float64) * dt
+        first = self.records * every  # steps taken so far
+        t = np.arange(first, records * every + 1, dtype=np.float64) * dt
         plate_v = (np.diff(s.plate_position(t)) / dt).tolist()
 
+        model = self.model
         world, plate, block = model.world, model.plate, model.block
         step, (vel_it, pos_it) = world.Step, ITERATIONS
-        k, load = s.stiffness, s.load
-        rule = _switch_rule(spec) if spec.friction == "switch" else None
-        mu, switches = spec.mu_start, 0
-
-        # One row per sample: x, v, x_b, v_b, friction, normal (the start's forces later).
-        rows = [(spec.x0, spec.v0, float(s.plate_position(0.0)), float(s.plate_velocity(0.0)))]
-        forces = [(0.0, 0.0)]
-        x, v, s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
-        for r in range(1, n_rec + 1):
-            for i in range((r - 1) * every, r * every):
+        k, load, rule = s.stiffness, s.load, self.rule
+        mu, switches = self.mu, self.switches
+        x, v, s_prev = self.x, self.v, self.s_prev
+        rows, forces = self.rows, self.forces
+        for r in range(self.records + 1, records + 1):
+            for i in range((r - 1) * every - first, r * every - first):
                 s_i = plate_v[i]
                 if rule is not None:
                     mu_next = rule(x, v, s_i, s_prev)
@@ -258,32 +282,43 @@ class Box2DEngine(Engine):
             v = block.linearVelocity[0]
             contacts = world.contacts
             if len(contacts) != 1 or not contacts[0].touching:
-                meta["contact_lost_at"] = float(t[r * every])
-                return Trajectory.failed(s, f"contact lost at t = {t[r * every]:.6g} s", meta=meta)
+                t_lost = float(t[r * every - first])
+                self.meta["contact_lost_at"] = t_lost
+                self.lost = f"contact lost at t = {t_lost:.6g} s"
+                break
             points = contacts[0].manifold.points
             tangent = sum(point.tangentImpulse for point in points)
             normal = sum(point.normalImpulse for point in points)
             rows.append((x, v, plate.position[0], plate.linearVelocity[0]))
             forces.append((model.side * tangent / dt, abs(normal) / dt))
+            self.records = r
+        self.mu, self.switches = mu, switches
+        self.x, self.v, self.s_prev = x, v, s_prev
 
+    def trajectory(self) -> Trajectory:
+        spec, meta = self.spec, self.meta
+        s, every = spec.scenario, spec.record_every
+        if self.lost:
+            return Trajectory.failed(s, self.lost, meta=meta)
+        t = np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt
         # The start has no step yet: it repeats the forces of the first recorded step.
-        forces[0] = forces[1]
-        rec = np.vstack([np.array(rows).T, np.array(forces).T])
-        track = np.abs(rec[2] - s.plate_position(t[::every]))
+        rec = np.vstack([np.array(self.rows).T, np.array(self.forces[:1] + self.forces).T])
+        track = np.abs(rec[2] - s.plate_position(t))
         meta["plate_tracking_error"] = float(track.max())
         meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        world, (vel_it, pos_it) = self.model.world, ITERATIONS
         meta["settings"] = {
             "velocity_iterations": vel_it,
             "position_iterations": pos_it,
             "warm_starting": bool(world.warmStarting),
             "continuous_physics": bool(world.continuousPhysics),
-            "block_sleeping_allowed": bool(block.sleepingAllowed),
+            "block_sleeping_allowed": bool(self.model.block.sleepingAllowed),
         }
-        if rule is not None:
-            meta["coefficient_switches"] = switches
+        if self.rule is not None:
+            meta["coefficient_switches"] = self.switches
         return Trajectory(
             scenario=s,
-            t=t[::every],
+            t=t,
             x=rec[0].copy(),
             v=rec[1].copy(),
             x_b=rec[2].copy(),
