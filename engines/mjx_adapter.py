@@ -21,7 +21,9 @@ changes MJX needs, both measured to leave the C engine's trajectory as it was:
 
 Stepping: `mujoco.mjx.step` inside a jitted `jax.lax.scan` over chunks of `CHUNK` steps
 (one compilation per model structure, friction kind and precision, reused by every run
-and horizon; the last chunk is padded and its extra steps dropped). Friction is the
+and horizon). A run steps whole chunks from the MJX data it carries between calls:
+the steps of the last chunk past the last sample asked are kept for the next `advance`
+(`_MjxStepper`), so a run in chunks is the one-shot run, bit for bit. Friction is the
 frictionloss constraint force on the block's joint (``qfrc_constraint``), the friction
 the step applied; the first sample repeats the first step's.
 
@@ -53,7 +55,7 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 from .mujoco_adapter import SATURATION_TOL, MujocoJoint, _need_seen
 
 __all__ = ["CHUNK", "PRECISIONS", "MjxEngine", "mjx_xml"]
@@ -69,7 +71,7 @@ PRECISIONS = ("float32", "float64")
 _JOINT = MujocoJoint()
 #: The host decisions of the switch runs in progress, by key (`_host_decide`). The jitted
 #: scan is compiled once and calls one module-level callback; each run registers its own
-#: law under a fresh key for its duration and removes it when it ends.
+#: law under a fresh key when it starts and removes it when it is closed.
 _DECIDERS: dict[int, Callable[[Any, Any, Any, Any], Any]] = {}
 
 
@@ -252,58 +254,79 @@ class MjxEngine(Engine):
             raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
         self.precision = precision
 
-    def _run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
-        with _precision(self.precision):
-            return self._scan_run(spec, meta)
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _MjxStepper(spec, meta, self.precision)
 
-    def _scan_run(self, spec: RunSpec, meta: dict[str, Any]) -> Trajectory:
-        import jax.numpy as jnp
+
+class _MjxStepper(Stepper):
+    """An MJX run in progress: the model, the MJX data after the steps taken, the outputs
+    of every step so far.
+
+    The engine steps whole chunks of `CHUNK` steps from its own data (one compiled scan
+    per chunk), so it runs ahead of its last sample by up to ``CHUNK - 1`` steps: a call to
+    `advance` takes the chunks up to the one holding its last step, and the next call takes
+    its samples from the steps already taken first. The chunks a run takes, and what each
+    is given, are thus the same however it is advanced.
+    """
+
+    def __init__(self, spec: RunSpec, meta: dict[str, Any], precision: str) -> None:
         import mujoco
 
-        mjx = _mjx()
-        s, dt, every = spec.scenario, spec.dt, spec.record_every
-        model = mujoco.MjModel.from_xml_string(mjx_xml(spec))
-        data = mujoco.MjData(model)
-        qpos0, qvel0, _ = _JOINT.initial_qpos_qvel(model, spec)
-        data.qpos[:], data.qvel[:] = qpos0, qvel0
-        mx, dx = mjx.put_model(model), mjx.put_data(model, data)
+        self.spec, self.meta, self.precision = spec, meta, precision
+        with _precision(precision):
+            import jax.numpy as jnp
 
-        n_rec = -(-spec.steps // every)  # records after the start; the last may pass t_end
-        steps = n_rec * every
-        chunks = -(-steps // CHUNK)
-        controls = _JOINT.controls(s, dt, chunks * CHUNK)
-        t_end_of_step = np.arange(1, chunks * CHUNK + 1) * dt
-        plate_accel = -(s.omega_b**2) * s.plate_position(t_end_of_step)
-        dtype = jnp.float64 if self.precision == "float64" else jnp.float32
-        bounds = jnp.asarray([s.F_s, s.F_k], dtype=dtype)
-        stuck = jnp.asarray(PaperLawSwitch(spec).stuck)
-        scan = _scan("switch" if spec.friction == "switch" else "constant")
-        key = next(k for k in range(len(_DECIDERS) + 1) if k not in _DECIDERS)
-        _DECIDERS[key] = _decide(spec)
-        outs, flags = [], []
-        try:
-            for c in range(chunks):
-                rows = slice(c * CHUNK, (c + 1) * CHUNK)
-                dx, stuck, (out, flag) = scan(
-                    mx,
-                    dx,
-                    jnp.asarray(controls[rows], dtype=dtype),
-                    jnp.asarray(plate_accel[rows], dtype=dtype),
-                    stuck,
-                    bounds,
-                    jnp.asarray(key),
+            mjx = _mjx()
+            model = mujoco.MjModel.from_xml_string(mjx_xml(spec))
+            data = mujoco.MjData(model)
+            qpos0, qvel0, _ = _JOINT.initial_qpos_qvel(model, spec)
+            data.qpos[:], data.qvel[:] = qpos0, qvel0
+            self.mx, self.dx = mjx.put_model(model), mjx.put_data(model, data)
+            self.dtype = jnp.float64 if precision == "float64" else jnp.float32
+            s = spec.scenario
+            self.bounds = jnp.asarray([s.F_s, s.F_k], dtype=self.dtype)
+            self.stuck = jnp.asarray(PaperLawSwitch(spec).stuck)
+            self.key = next(k for k in range(len(_DECIDERS) + 1) if k not in _DECIDERS)
+            self.jkey = jnp.asarray(self.key)
+        self.scan = _scan("switch" if spec.friction == "switch" else "constant")
+        _DECIDERS[self.key] = _decide(spec)
+        self.outs: list[np.ndarray] = []  # per chunk: the 5 outputs of each step taken
+        self.flags: list[np.ndarray] = []  # per chunk: the stick state after each step
+        self.steps = 0  # steps of the samples asked for (those taken may run ahead)
+
+    def advance(self, records: int) -> None:
+        import jax.numpy as jnp
+
+        s, dt = self.spec.scenario, self.spec.dt
+        self.steps = records * self.spec.record_every
+        with _precision(self.precision):
+            for c in range(len(self.outs), -(-self.steps // CHUNK)):
+                first = c * CHUNK
+                controls = _JOINT.controls(s, dt, first, CHUNK)
+                t_end_of_step = np.arange(first + 1, first + CHUNK + 1, dtype=np.float64) * dt
+                plate_accel = -(s.omega_b**2) * s.plate_position(t_end_of_step)
+                self.dx, self.stuck, (out, flag) = self.scan(
+                    self.mx,
+                    self.dx,
+                    jnp.asarray(controls, dtype=self.dtype),
+                    jnp.asarray(plate_accel, dtype=self.dtype),
+                    self.stuck,
+                    self.bounds,
+                    self.jkey,
                 )
-                outs.append(np.asarray(out, dtype=np.float64))
-                flags.append(np.asarray(flag))
-        finally:
-            del _DECIDERS[key]
-        out = np.concatenate(outs)[:steps][every - 1 :: every].T
+                self.outs.append(np.asarray(out, dtype=np.float64))
+                self.flags.append(np.asarray(flag))
+
+    def trajectory(self) -> Trajectory:
+        spec, meta = self.spec, self.meta
+        s, every, steps = spec.scenario, spec.record_every, self.steps
+        out = np.concatenate(self.outs)[:steps][every - 1 :: every].T
         start = np.array(
             [spec.x0, spec.v0, float(s.plate_position(0.0)), float(s.plate_velocity(0.0)), 0.0]
         )
         rec = np.column_stack([start, out])
         rec[4, 0] = rec[4, 1]  # the start repeats the first recorded step's friction
-        t = np.arange(n_rec + 1, dtype=np.float64) * every * dt
+        t = np.arange(steps // every + 1, dtype=np.float64) * every * spec.dt
 
         track = np.abs(rec[2] - s.plate_position(t))
         meta["plate_tracking_error"] = float(track.max())
@@ -311,7 +334,7 @@ class MjxEngine(Engine):
         meta["precision"] = self.precision
         meta["chunk"] = CHUNK
         if spec.friction == "switch":
-            held = np.concatenate(flags)[:steps]
+            held = np.concatenate(self.flags)[:steps]
             meta["coefficient_switches"] = int(np.count_nonzero(np.diff(held.astype(np.int8))))
         return Trajectory(
             scenario=s,
@@ -323,3 +346,7 @@ class MjxEngine(Engine):
             friction=rec[4].copy(),
             meta=meta,
         )
+
+    def close(self) -> None:
+        """Remove the run's host decision from `_DECIDERS`."""
+        _DECIDERS.pop(self.key, None)

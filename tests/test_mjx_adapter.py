@@ -114,7 +114,7 @@ def _c_creep(spec: RunSpec, noslip: int) -> float:
     qpos, qvel, _ = JOINT.initial_qpos_qvel(model, spec)
     state = np.zeros(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     state[1:3], state[3:5] = qpos, qvel
-    control = JOINT.controls(s, spec.dt, spec.steps)
+    control = JOINT.controls(s, spec.dt, 0, spec.steps)
     states, _ = rollout.rollout(model, mujoco.MjData(model), state, control[None])
     return float(np.max(np.abs(states[0][:, 2])) / s.x_s)  # the block's joint is relative
 
@@ -145,7 +145,7 @@ def test_servo_conversion_is_the_pid() -> None:
     qpos, qvel, _ = JOINT.initial_qpos_qvel(model, spec)
     state = np.zeros(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     state[1:3], state[3:5] = qpos, qvel
-    control = JOINT.controls(s, DT, spec.steps)
+    control = JOINT.controls(s, DT, 0, spec.steps)
     states, _ = rollout.rollout(model, mujoco.MjData(model), state, control[None])
     x = states[0][:, 1] + states[0][:, 2]
     joint = JOINT.simulate(s, t_end=2 * s.period_b, dt=DT, friction="kinetic", profile="default")
