@@ -126,27 +126,50 @@ def test_engine_rows_run_the_real_engine():
 
 
 def test_engine_state_stops_once_settled():
-    """A state that sticks after a transient (region 1) stops at the first look where its
-    run has settled, with the classification of a one-shot run of that length (the chunked
-    run is that run: tests/test_engine_registry.py), one period after a one-shot run
-    that has not; without early stop it runs the whole horizon to the same regime."""
+    """A state that sticks after a transient (region 1) stops at the second look in a row
+    that has settled on the same regime, with the classification of a one-shot run of
+    that length (the chunked run is that run: tests/test_engine_registry.py); the look
+    before settled on it too, the one before that not; without early stop it runs the
+    whole horizon to the same regime."""
     run = EngineRun("pymunk", "switch")
     s = Scenario.from_dimensionless(alpha=1.0, Omega=0.6, eta=0.85)
     x0, v0 = initial_state(s, "still")  # type: ignore[misc]
     periods = FIRST_LOOKS + 2 * CHUNK_PERIODS
     lt, error, ran = engine_state(run, s, x0, v0, periods=periods)
-    assert lt is not None and error == "" and 1 < ran <= FIRST_LOOKS  # looked every period
+    assert lt is not None and error == "" and 2 < ran <= FIRST_LOOKS  # looked every period
     one_shot = engine_long_term(run.simulate(s, t_end=ran * s.period_b, x0=x0, v0=v0))
     assert (lt.regime, lt.period_multiple, lt.settled_after) == (
         one_shot.regime, one_shot.period_multiple, one_shot.settled_after
     )  # fmt: skip
     np.testing.assert_array_equal(lt.sections, one_shot.sections)
     assert lt.regime == "stick"
-    before = run.simulate(s, t_end=(ran - 1) * s.period_b, x0=x0, v0=v0)
-    assert engine_long_term(before).regime == "not settled"
+    regimes = [
+        engine_long_term(run.simulate(s, t_end=k * s.period_b, x0=x0, v0=v0)).regime
+        for k in (ran - 2, ran - 1)
+    ]
+    assert regimes == ["not settled", "stick"]
     full, _, ran = engine_state(run, s, x0, v0, periods=periods, early_stop=False)
     assert ran == periods and full is not None and full.regime == "stick"
     assert len(full.sections) == periods + 1
+
+
+@pytest.mark.parametrize("engine", ["pymunk", "mujoco-joint"])
+def test_a_transient_that_repeats_for_one_look_does_not_stop_the_state(engine):
+    """On the 24 x 24 atlas at eta 0.85 (Omega 0.948, alpha 9.62, ``stretched``) the
+    sections of a stick-slip transient repeat within the engine tolerance at period 15,
+    and the engines stick from period 16 on, as the reference does: a state stopped at
+    the first look that settled was named stick-slip. Two looks in a row must agree, so
+    the state ends in the regime of the whole horizon's run."""
+    omega = Axis("Omega", 0.05, 3.0, 24).values()[7]
+    alpha = Axis("alpha", 0.1, 20.0, 24).values()[11]
+    s = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=0.85)
+    x0, v0 = initial_state(s, "stretched")  # type: ignore[misc]
+    run = EngineRun(engine, "switch")
+    early, _, ran = engine_state(run, s, x0, v0, periods=50)
+    full, _, _ = engine_state(run, s, x0, v0, periods=50, early_stop=False)
+    assert early is not None and full is not None and ran < 50
+    assert early.regime == full.regime == "stick"
+    assert long_term(s, x0=x0, v0=v0, max_periods=50).regime == "stick"
 
 
 @pytest.mark.parametrize(("omega", "alpha", "state"), [(0.6, 1.0, "still"), (2.5, 15.0, "rest")])
@@ -169,14 +192,16 @@ def test_a_skipped_look_is_one_that_does_not_settle(omega, alpha, state):
 
 
 def test_engine_state_that_never_settles_runs_the_horizon():
-    """A slide from rest at Omega 2.5, alpha 15 approaches its cycle too slowly to settle
-    in 17 periods (a horizon off the look grid): it runs exactly 17, the row says so."""
+    """A slide from rest at Omega 2.5, alpha 15 approaches its cycle too slowly for the
+    engine's sections to settle in 17 periods (a horizon off the look grid): it runs
+    exactly 17, the row says so."""
     run = EngineRun("pymunk", "switch")
     periods = FIRST_LOOKS + CHUNK_PERIODS + 2
     rows = engine_rows(run, 0.85, (0, 0, 2.5, 15.0), periods=periods, states=("rest",))
     assert (rows[0]["regime"], rows[0]["periods_run"]) == ("not settled", periods)
     ref = reference_rows(0.85, [(0, 0, 2.5, 15.0)], periods=periods, states=("rest",))
-    assert ref[0]["periods_run"] == periods  # nor did the reference: it ran them all
+    # the reference does not wait: it shoots the slide's orbit (region 2) within the horizon
+    assert ref[0]["regime"] == "slide" and ref[0]["periods_run"] < periods
 
 
 def test_engine_failure_is_a_row_with_the_error():

@@ -448,12 +448,17 @@ def engine_state(
     `FIRST_LOOKS`, then `CHUNK_PERIODS` at a time (`look_periods`) -- of one resumable
     `engines.Run` (each chunk continues from the engine's own state, so the samples are
     those of one long run) and stops at the first chunk end where the whole run so far
-    has settled -- the regime the classifier names for a run of that many periods, as
-    for a one-shot run of that length; a state that never settles runs all ``periods``.
+    has settled, and settled on the same regime and period at the look before -- the
+    regime the classifier names for a run of that many periods, as for a one-shot run of
+    that length; a state that never settles runs all ``periods``. One look is not enough:
+    sections can repeat within `ENGINE_TOL` for a period of a transient (Omega 0.948,
+    alpha 9.62, eta 0.85, ``stretched``: a stick-slip "cycle" at period 15, a stick from
+    period 16 on, in pymunk and mujoco-joint alike).
     Without, it runs all ``periods`` and is classified once. A look whose sections alone
     cannot have settled (`_may_have_settled`) skips the classification.
     """
     looks = look_periods(periods) if early_stop else [periods]
+    named: tuple[str, int] | None = None  # what the previous look settled on, if it did
     with run.start(scenario, x0=x0, v0=v0) as engine_run:
         for ran in looks:
             traj = engine_run.advance(ran * scenario.period_b)
@@ -462,10 +467,13 @@ def engine_state(
             if ran < periods and not _may_have_settled(
                 scenario, engine_sections(traj), max_multiple
             ):
+                named = None
                 continue
             lt = engine_long_term(traj, max_multiple=max_multiple)
-            if ran == periods or lt.regime != "not settled":
+            settled = (lt.regime, lt.period_multiple) if lt.regime != "not settled" else None
+            if ran == periods or (settled is not None and settled == named):
                 break
+            named = settled
     return lt, "", ran
 
 
