@@ -324,3 +324,30 @@ def test_expand_refuses_a_repeated_step_or_variant():
     assert info.value.field == "dt"
     with pytest.raises(InputError, match="engines lists 'pymunk' twice"):
         expand(["pymunk", "pymunk"], dts=[1e-5])
+
+
+def test_the_agreement_figure_tells_a_slow_approach_from_a_wrong_regime(tmp_path):
+    """Three cells of one engine: its states settled in the reference's regime (green), in
+    another regime (red), or none settled within the horizon (pale blue: the reference
+    shoots its orbits, an engine only follows its sections, so "not settled" is a slow
+    approach, not a wrong regime)."""
+    from matplotlib.colors import to_rgb
+    from matplotlib.image import imread
+
+    from compare.atlas.figures import UNSETTLED_COLOUR, agreement_figure
+
+    regimes = {0: ("slide", "slide"), 1: ("slide", "stick"), 2: ("slide", "not settled")}
+    rows = pd.DataFrame(
+        [{"source": src, "i_omega": i, "i_alpha": 0, "state": "rest", "regime": reg}
+         for i, (ref, eng) in regimes.items()
+         for src, reg in (("reference", ref), ("engine", eng))]
+    )  # fmt: skip
+    agreement = engine_agreement(rows)
+    path = agreement_figure(agreement, 0.85, Axis("Omega", 1.5, 2.5, 3),
+                            Axis("alpha", 5.0, 6.0, 1), tmp_path / "agreement.png")  # fmt: skip
+    pixels = imread(path)[..., :3].reshape(-1, 3)
+
+    def present(colour: str) -> bool:  # drawn over many pixels, PNG-exact to 1/255
+        return int((np.abs(pixels - to_rgb(colour)).max(axis=1) < 2 / 255).sum()) > 1000
+
+    assert present("#2ca02c") and present("#c44e52") and present(UNSETTLED_COLOUR)

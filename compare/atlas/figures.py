@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from reference.maps import f0, g0
 
 from ..files import atomic_write
-from .cells import Axis
+from .cells import SETTLED, Axis
 
 __all__ = ["OUTCOMES", "agreement_figure", "regime_figure"]
 
@@ -40,6 +40,8 @@ OUTCOMES: dict[str, str] = {
     "": "#d9d9d9",
 }
 OUTCOME_LABELS = {"": "none settled"}
+#: An engine's cell where none of its states settled within the horizon.
+UNSETTLED_COLOUR = "#c6dbef"
 
 
 def _edges(axis: Axis) -> NDArray[np.float64]:
@@ -142,33 +144,53 @@ def regime_figure(
 def agreement_figure(
     agreement: pd.DataFrame, eta: float, omega: Axis, alpha: Axis, path: Path
 ) -> Path:
-    """One panel per engine source: each cell coloured by the share of its initial states
-    whose regime is the reference's (grey: a run failed); f0 and g0 drawn over it."""
+    """One panel per engine source: each cell coloured by the share of the initial states
+    the engine settled whose regime is the reference's (red: a wrong regime); cells where
+    the engine settled none within the horizon in pale blue (a slow approach, not a wrong
+    regime: the reference shoots its orbits, an engine only follows its sections), grey
+    where a run failed; f0 and g0 drawn over it."""
     sources = sorted(agreement["source"].unique())
+    settled = agreement["regime"].isin(SETTLED)
     per_cell = (
-        agreement.assign(_failed=agreement["regime"] == "failed")
+        agreement.assign(
+            _failed=agreement["regime"] == "failed",
+            _settled=settled,
+            _agrees=agreement["agrees"].where(settled),
+        )
         .groupby(["source", "i_omega", "i_alpha"], observed=True)
-        .agg(share=("agrees", "mean"), failed=("_failed", "any"))
+        .agg(share=("_agrees", "mean"), failed=("_failed", "any"), any_settled=("_settled", "any"))
         .reset_index()
     )
+    per_cell["unsettled"] = (~per_cell["any_settled"] & ~per_cell["failed"]).astype(float)
     per_cell.loc[per_cell["failed"], "share"] = np.nan
     cols = min(len(sources), 3)
     rows = -(-len(sources) // cols)
     fig = Figure(layout="constrained", figsize=(4.6 * cols, 3.8 * rows))
-    cmap = ListedColormap(["#c44e52", "#e5ae38", "#f2e35c", "#8fd175", "#2ca02c"])
-    cmap.set_bad("#7f7f7f")
+    cmap = ListedColormap(["#c44e52", "#e5ae38", "#f2e35c", "#8fd175", "#2ca02c"]).with_extremes(
+        bad="#7f7f7f"
+    )
+    pale = ListedColormap([UNSETTLED_COLOUR])
     mesh = None
     for k, source in enumerate(sources):
         ax = fig.add_subplot(rows, cols, k + 1)
         one = per_cell[per_cell["source"] == source]
         image = _grid(one, "share", omega, alpha)
         mesh = ax.pcolormesh(_edges(omega), _edges(alpha), image, cmap=cmap, vmin=0, vmax=1)
+        unsettled = np.ma.masked_not_equal(_grid(one, "unsettled", omega, alpha), 1.0)
+        ax.pcolormesh(_edges(omega), _edges(alpha), unsettled, cmap=pale, vmin=0, vmax=1)
         _curves(ax, eta, omega, alpha)
-        total = agreement[agreement["source"] == source]["agrees"].mean()
-        ax.set_title(f"{source}: {100 * total:.1f} % of states agree", fontsize=8)
+        mine = agreement[agreement["source"] == source]
+        mine_settled = mine[mine["regime"].isin(SETTLED)]
+        agree = 100 * mine_settled["agrees"].mean() if len(mine_settled) else float("nan")
+        waiting = 100 * (mine["regime"] == "not settled").mean()
+        ax.set_title(f"{source}\n{agree:.1f} % of its settled states agree; "
+                     f"{waiting:.1f} % not settled", fontsize=8)  # fmt: skip
         if k == 0:
-            ax.legend(fontsize=6, loc="upper right")
+            lines, labels = ax.get_legend_handles_labels()
+            patch = Patch(color=UNSETTLED_COLOUR, label="no state settled")
+            ax.legend(handles=[*lines, patch], labels=[*labels, patch.get_label()],
+                      fontsize=6, loc="upper right")  # fmt: skip
     if mesh is not None:
-        fig.colorbar(mesh, ax=fig.axes, label="share of a cell's states in the reference regime")
+        fig.colorbar(mesh, ax=fig.axes, label="settled states in the reference regime")
     fig.suptitle(f"Engine regimes against the exact reference, eta = {eta:g}", fontsize=10)
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
