@@ -35,6 +35,7 @@ __all__ = [
     "Run",
     "RunSpec",
     "Stepper",
+    "explicit_spring_switch",
 ]
 
 #: Friction modes: one coefficient (kinetic or static), the emulated switch of the paper's
@@ -176,6 +177,34 @@ class PaperLawSwitch:
         elif self.sticks(need, hold):
             self.stuck = True  # the engine stops the block in this step; hold it from the next
         return self.mu_k
+
+
+def explicit_spring_switch(spec: RunSpec) -> Callable[[float, float, float, float], float]:
+    """The switch rule (mode ``"switch"``) of an engine whose spring force is explicit and
+    whose plate moves at a known velocity in each step: the coefficient before each step.
+
+    The decision is `PaperLawSwitch`'s, on what the engine will do in the step: the
+    spring force is k p at the position p before the step, the normal force is N and the
+    plate's velocity in the step is s, so the friction that keeps the block on the plate
+    through the step is F_need = m (s - v) / dt + k p, and the one that holds a stick from
+    the end of the step is F_hold = k p + m (s - s_prev) / dt (eq. 15's k x + m x_b'' on
+    the step). PyBullet (its motor target), Box2D and PhysX (their kinematic plates) use it.
+
+    Returns
+    -------
+    callable
+        ``rule(p, v, s, s_prev) -> mu``: the block's position and velocity before the
+        step, the plate velocity of this step and of the last one.
+    """
+    sc = spec.scenario
+    m_dt, k = sc.mass / spec.dt, sc.stiffness
+    law = PaperLawSwitch(spec)
+
+    def predictive(p: float, v: float, s: float, s_prev: float) -> float:
+        kp = k * p
+        return law.coefficient(m_dt * (s - v) + kp, kp + m_dt * (s - s_prev))
+
+    return predictive
 
 
 class Engine(ABC):

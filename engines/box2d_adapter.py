@@ -37,8 +37,8 @@ stuck on it moves with it exactly (no creep against the engine's plate, measured
 
 Friction modes: ``"kinetic"`` and ``"static"`` keep one coefficient. ``"switch"``
 emulates the paper's law (eqs. 1, 15) by setting ``contact.friction`` before each step
-with a predictive check of the force needed to stick (see `_switch_rule`). Box2D has no
-mu_s != mu_k of its own.
+with a predictive check of the force needed to stick
+(`engines.base.explicit_spring_switch`). Box2D has no mu_s != mu_k of its own.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
+from .base import Capabilities, Engine, RunSpec, Stepper, explicit_spring_switch
 
 __all__ = [
     "ITERATIONS",
@@ -154,32 +154,6 @@ def build_model(spec: RunSpec) -> Box2DModel:
     return Box2DModel(world, plate, block, on_b * np.sign(normal_y))
 
 
-def _switch_rule(spec: RunSpec) -> Callable[[float, float, float, float], float]:
-    """The rule that picks the contact's coefficient before each step (mode ``"switch"``).
-
-    The decision is `PaperLawSwitch`'s, on what Box2D will do in the step: the spring force
-    is explicit (at the position p before the step), the normal force is N and the plate's
-    velocity in the step is s, so the friction that keeps the block on the plate through
-    the step is F_need = m (s - v) / dt + k p, and the one that holds a stick from the end
-    of the step is F_hold = k p + m (s - s_prev) / dt (eq. 15's k x + m x_b'' on the step).
-
-    Returns
-    -------
-    callable
-        ``rule(p, v, s, s_prev) -> mu``: the block's position and velocity before the
-        step, the plate velocity of this step and of the last one.
-    """
-    sc = spec.scenario
-    m_dt, k = sc.mass / spec.dt, sc.stiffness
-    law = PaperLawSwitch(spec)
-
-    def predictive(p: float, v: float, s: float, s_prev: float) -> float:
-        kp = k * p
-        return law.coefficient(m_dt * (s - v) + kp, kp + m_dt * (s - s_prev))
-
-    return predictive
-
-
 class Box2DEngine(Engine):
     """The wiper system in Box2D 2.3 (pybox2d): contact friction on a kinematic plate."""
 
@@ -237,7 +211,7 @@ class _Box2DStepper(Stepper):
         s = spec.scenario
         self.spec, self.meta = spec, meta
         self.model = build_model(spec)
-        self.rule = _switch_rule(spec) if spec.friction == "switch" else None
+        self.rule = explicit_spring_switch(spec) if spec.friction == "switch" else None
         self.mu, self.switches = spec.mu_start, 0
         self.x, self.v, self.s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
         #: Recorded intervals taken so far.

@@ -46,7 +46,8 @@ the normal force is the sum of the points' normal forces.
 Friction modes: ``"kinetic"`` and ``"static"`` keep one coefficient. ``"switch"`` emulates
 the paper's law (eqs. 1, 15) by switching the block's coefficient with
 ``changeDynamics(lateralFriction=...)`` before each step, with a predictive check of the
-force needed to stick (see `_switch_rule`). Bullet has no mu_s != mu_k of its own.
+force needed to stick (`engines.base.explicit_spring_switch`). Bullet has no mu_s != mu_k
+of its own.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
+from .base import Capabilities, Engine, RunSpec, Stepper, explicit_spring_switch
 
 __all__ = [
     "CONTACT_SLOP",
@@ -235,33 +236,6 @@ def build_model(spec: RunSpec) -> BulletModel:
     return model
 
 
-def _switch_rule(spec: RunSpec) -> Callable[[float, float, float, float], float]:
-    """The rule that picks the block's coefficient before each step (mode ``"switch"``).
-
-    The decision is `PaperLawSwitch`'s, on what Bullet will do in the step: the spring
-    force is explicit (at the position p before the step), the normal force is N
-    (measured constant) and the plate's new velocity is its motor target s, so the
-    friction force that keeps the block on the plate through the step is
-    F_need = m (s - v) / dt + k p, and the one that holds a stick from the end of the step
-    is F_hold = k p + m (s - s_prev) / dt.
-
-    Returns
-    -------
-    callable
-        ``rule(p, v, s, s_prev) -> mu``: the block's position and velocity before the
-        step, the plate velocity of this step and of the last one.
-    """
-    sc = spec.scenario
-    m_dt, k = sc.mass / spec.dt, sc.stiffness
-    law = PaperLawSwitch(spec)
-
-    def predictive(p: float, v: float, s: float, s_prev: float) -> float:
-        kp = k * p
-        return law.coefficient(m_dt * (s - v) + kp, kp + m_dt * (s - s_prev))
-
-    return predictive
-
-
 def _contact_forces(p: Any, model: BulletModel) -> tuple[float, float, int]:
     """Friction on the block along x, normal force and number of contact points now."""
     friction = normal = 0.0
@@ -350,7 +324,7 @@ class _BulletStepper(Stepper):
         self.model = build_model(spec)
         s = spec.scenario
         self.records = 0
-        self.rule = _switch_rule(spec) if spec.friction == "switch" else None
+        self.rule = explicit_spring_switch(spec) if spec.friction == "switch" else None
         self.mu, self.switches = spec.mu_start, 0
         self.x, self.v, self.s_prev = spec.x0, spec.v0, float(s.plate_velocity(0.0))
         # x, v, x_b, v_b, friction, normal of each sample; the start's forces are the

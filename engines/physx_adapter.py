@@ -36,7 +36,7 @@ is the paper's law (the stick-slip case); on the reversal case it sticks twice w
 reference reverses (measured 0.29 x_s off). ``"kinetic"`` and ``"static"`` keep one
 coefficient. ``"switch"`` emulates the paper's law by changing the material's two
 coefficients together before each step with a predictive check of the force needed to
-stick (see `_switch_rule`); PhysX applies a material change from the next step.
+stick (`engines.base.explicit_spring_switch`); PhysX applies a material change from the next step.
 
 Profiles: ``"default"`` is SAPIEN's defaults, in particular the TGS solver; ``"tuned"``
 the PGS solver with four velocity iterations (`TUNED_SCENE_SETTINGS`,
@@ -58,7 +58,7 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
+from .base import Capabilities, Engine, RunSpec, Stepper, explicit_spring_switch
 
 __all__ = [
     "BLOCK_SHAPES",
@@ -181,33 +181,6 @@ def build_model(spec: RunSpec, block_shape: str = "sphere") -> PhysxModel:
     return PhysxModel(scene, system, plate, block, material, -h / 2)
 
 
-def _switch_rule(spec: RunSpec) -> Callable[[float, float, float, float], float]:
-    """The rule that picks the material's coefficient before each step (mode ``"switch"``).
-
-    The decision is `PaperLawSwitch`'s, on what PhysX will do in the step: the spring
-    force is explicit (at the position p before the step), the normal force is N and the
-    plate's velocity in the step is s (its target's secant), so the friction that keeps
-    the block on the plate through the step is F_need = m (s - v) / dt + k p, and the one
-    that holds a stick from the end of the step is F_hold = k p + m (s - s_prev) / dt
-    (eq. 15's k x + m x_b'' on the step).
-
-    Returns
-    -------
-    callable
-        ``rule(p, v, s, s_prev) -> mu``: the block's position and velocity before the
-        step, the plate velocity of this step and of the last one.
-    """
-    sc = spec.scenario
-    m_dt, k = sc.mass / spec.dt, sc.stiffness
-    law = PaperLawSwitch(spec)
-
-    def predictive(p: float, v: float, s: float, s_prev: float) -> float:
-        kp = k * p
-        return law.coefficient(m_dt * (s - v) + kp, kp + m_dt * (s - s_prev))
-
-    return predictive
-
-
 def _normal_force(system: Any, dt: float) -> float:
     """The sum of the contact points' impulses / dt now (SAPIEN reports only their normal
     part)."""
@@ -295,7 +268,7 @@ class _PhysxStepper(Stepper):
         # The steps start from the engine's own (float32) state; sample 0 is the spec's.
         self.x, self.v = float(block.entity_pose.p[0]), float(block.linear_velocity[0])
         self.s_prev, self.friction = float(s.plate_velocity(0.0)), 0.0
-        self.rule = _switch_rule(spec) if spec.friction == "switch" else None
+        self.rule = explicit_spring_switch(spec) if spec.friction == "switch" else None
         self.mu, self.switches = spec.mu_start, 0
         x_b0, v_b0 = float(s.plate_position(0.0)), float(s.plate_velocity(0.0))
         #: x, v, plate x and v, friction, normal: a (6, samples) array per advance.
