@@ -758,8 +758,8 @@ def sweep_command(
         typer.Option(
             "--no-early-stop",
             help="Run every engine state all --periods (default: stop once its sections "
-            f"settle, looked at every period up to {FIRST_LOOKS}, then every "
-            f"{CHUNK_PERIODS}).",
+            "settle on the same regime at two looks in a row, looked at every period up to "
+            f"{FIRST_LOOKS}, then every {CHUNK_PERIODS}).",
         ),
     ] = False,
     force: ForceOpt = False,
