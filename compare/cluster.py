@@ -246,9 +246,12 @@ def _outcome(future: Any, watch: _Watch) -> tuple[Any, str | None]:
         except Exception as exc:
             if future.status == "error":  # raised by the call, or its worker died under it
                 return None, f"{type(exc).__name__}: {exc}"
-            if not isinstance(exc, TimeoutError):
-                raise ClusterInterrupted(f"cannot fetch a result ({exc})") from None
-        watch.idle()
+            if isinstance(exc, TimeoutError):  # not finished yet (TimeoutError is an OSError)
+                watch.idle()
+                continue
+            if isinstance(exc, OSError):  # distributed's CommClosedError among them
+                raise ClusterInterrupted("lost the connection to the Dask scheduler") from None
+            raise ClusterInterrupted(f"cannot fetch a result ({exc})") from None
 
 
 def _cancelled(exc: CancelledError) -> str:
