@@ -13,6 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from compare.cli import app
+from compare.cli.commands import LEFT_OUT_OF_COMPARE
 from compare.cost import (
     ADAPTIVE,
     SECONDS_PER_SIMULATED_SECOND,
@@ -321,17 +322,24 @@ def _wall(plan: list[tuple[EngineRun, float]], scenario: Scenario) -> float:
     return time.perf_counter() - start
 
 
-def test_compare_leaves_drake_continuous_out_and_says_so(tmp_path: Path) -> None:
+def test_compare_leaves_the_costliest_engines_out_and_says_so(tmp_path: Path) -> None:
+    """drake-continuous (and mjx where installed) run only when named: one note each."""
     if not REGISTRY["drake-continuous"].available():
         pytest.skip("drake is not installed")
     code, _, stderr = invoke(
         "compare", *SI_FLAGS, "--periods", "0.5", "--dt", "1e-4", "--out", str(tmp_path)
     )
     assert code == 0, stderr
-    notes = [line for line in stderr.splitlines() if "drake-continuous left out" in line]
-    assert len(notes) == 1 and "--engines" in notes[0] and " s of compute per" in notes[0]
+    left_out = [name for name in LEFT_OUT_OF_COMPARE if REGISTRY[name].available()]
+    assert "drake-continuous" in left_out
     variants = set(pd.read_parquet(tmp_path / "results.parquet")["variant"])
-    assert "drake-continuous" not in variants and "pymunk" in variants
+    for name in left_out:
+        notes = [line for line in stderr.splitlines() if f"{name} left out" in line]
+        assert len(notes) == 1 and "--engines" in notes[0], stderr
+        assert name not in variants
+    drake_note = next(line for line in stderr.splitlines() if "drake-continuous left" in line)
+    assert " s of compute per" in drake_note
+    assert "pymunk" in variants
 
 
 # --- the shipped thresholds example -----------------------------------------------------

@@ -323,9 +323,16 @@ def _wiper(key: str, unit: str = "") -> str:
 
 #: How `solve` names the step its recording is sampled at (it has no ``--dt``).
 SAMPLING_STEP = f"the recording's sampling step dt ({DEFAULTS['dt'][0]:g} s)"
-#: The engine variant `compare` leaves out unless named: it is the costliest by far.
-CONTINUOUS = "drake-continuous"
-_DRAKE_COST = SECONDS_PER_SIMULATED_SECOND[CONTINUOUS, "native", "tuned"]
+#: The engine variants `compare` leaves out unless named, with why: each costs far more
+#: than the others on one scenario (`compare.cost` prices drake-continuous's runs; mjx's
+#: JAX compilation, not in the estimate, is timed in `engines.mjx_adapter`).
+LEFT_OUT_OF_COMPARE = {
+    "drake-continuous": (
+        f"~{SECONDS_PER_SIMULATED_SECOND['drake-continuous', 'native', 'tuned']:.0f} s of "
+        "compute per simulated second, tuned"
+    ),
+    "mjx": "its JAX scans compile for 30-60 s before the first step",
+}
 
 SuiteOpt = Annotated[
     Path | None, typer.Option("--suite", help="Suite TOML file (default: the shipped suite).")
@@ -338,9 +345,9 @@ CompareEnginesOpt = Annotated[
     str | None,
     typer.Option(
         "--engines",
-        help=f"Comma-separated engine variants (default: every installed one but "
-        f"{CONTINUOUS}, whose tuned profile costs ~{_DRAKE_COST:.0f} s of compute per "
-        "simulated second; name it here to run it).",
+        help="Comma-separated engine variants (default: every installed one but "
+        + ", ".join(LEFT_OUT_OF_COMPARE)
+        + ", the costliest by far; name one here to run it).",
     ),
 ]
 FailOnOpt = Annotated[
@@ -532,20 +539,23 @@ def _fields(**values: Any) -> dict[str, Any]:
 
 
 def _compare_engines(engines: str | None, suite: Suite) -> str | None:
-    """``--engines`` as given; by default every installed variant but `CONTINUOUS`, with a
-    note of what it would have cost on this scenario."""
+    """``--engines`` as given; by default every installed variant but those of
+    `LEFT_OUT_OF_COMPARE`, with one note per variant left out: why, and what its runs
+    here would have cost by `compare.cost`."""
     if engines is not None:
         return engines
     chosen = installed_engines()
-    if CONTINUOUS not in chosen:
+    left_out = [name for name in chosen if name in LEFT_OUT_OF_COMPARE]
+    if not left_out:
         return None
-    cost = estimate_seconds(suite_runs(suite, [CONTINUOUS]))
-    typer.echo(
-        f"note: {CONTINUOUS} left out (~{_DRAKE_COST:.0f} s of compute per simulated "
-        f"second, tuned: {describe(cost)} for its runs here); name it in --engines to run it",
-        err=True,
-    )
-    return ",".join(n for n in chosen if n != CONTINUOUS)
+    for name in left_out:
+        cost = estimate_seconds(suite_runs(suite, [name]))
+        typer.echo(
+            f"note: {name} left out ({LEFT_OUT_OF_COMPARE[name]}; {describe(cost)} for its "
+            "runs here); name it in --engines to run it",
+            err=True,
+        )
+    return ",".join(name for name in chosen if name not in LEFT_OUT_OF_COMPARE)
 
 
 @app.command("solve", short_help="The exact reference of one scenario.")
