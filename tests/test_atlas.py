@@ -334,7 +334,7 @@ def test_the_agreement_figure_tells_a_slow_approach_from_a_wrong_regime(tmp_path
     from matplotlib.colors import to_rgb
     from matplotlib.image import imread
 
-    from compare.atlas.figures import UNSETTLED_COLOUR, agreement_figure
+    from compare.atlas.figures import UNSETTLED_COLOUR, Frame, agreement_figure
 
     regimes = {0: ("slide", "slide"), 1: ("slide", "stick"), 2: ("slide", "not settled")}
     rows = pd.DataFrame(
@@ -343,7 +343,7 @@ def test_the_agreement_figure_tells_a_slow_approach_from_a_wrong_regime(tmp_path
          for src, reg in (("reference", ref), ("engine", eng))]
     )  # fmt: skip
     agreement = engine_agreement(rows)
-    path = agreement_figure(agreement, 0.85, Axis("Omega", 1.5, 2.5, 3),
+    path = agreement_figure(agreement, Frame(0.85), Axis("Omega", 1.5, 2.5, 3),
                             Axis("alpha", 5.0, 6.0, 1), tmp_path / "agreement.png")  # fmt: skip
     pixels = imread(path)[..., :3].reshape(-1, 3)
 

@@ -20,7 +20,7 @@ import pytest
 from matplotlib.image import imread
 
 from compare.atlas.cells import Axis, reference_rows
-from compare.atlas.figures import regime_figure
+from compare.atlas.figures import Frame, regime_figure
 from compare.atlas.sweep import (
     CELLS_DIR,
     SPEC_NAME,
@@ -31,6 +31,8 @@ from compare.atlas.sweep import (
     task_failed_rows,
 )
 from compare.files import InputError, OutputError
+from reference import Scenario, solve
+from reference.maps import region
 
 BIN = Path(sys.executable).parent
 SWEEP = Sweep(eta=0.2, omega=Axis("Omega", 0.3, 2.5, 6), alpha=Axis("alpha", 0.2, 6.0, 5))
@@ -334,6 +336,39 @@ def test_cli_reference_sweep_writes_the_atlas(tmp_path):
     assert "regime atlas" in done.stdout
 
 
+def test_the_wedge_next_to_1_over_omega_3_in_the_sweeps_summary(tmp_path):
+    """Two columns next to 1/Omega = 3 at eta = 0.2, alpha/eta 70 and 80 (below g0/eta,
+    about 128: region 3): the sweep names the family of period-1 slides with 6 reversals
+    (counted here from the solver's events, independently of the atlas's classifier),
+    below g0, with its lower edge in alpha/eta; the figures are drawn against 1/Omega."""
+    out = tmp_path / "wedge"
+    inverse = (3.01, 3.02)
+    omega = f"{1 / inverse[1]!r}:{1 / inverse[0]!r}:2"
+    done = subprocess.run(
+        _cli("--eta", "0.2", "--omega", omega, "--alpha", "14:16:2", "--states", "rest",
+             "--scaled-axes", "--out", str(out)),
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    for inv in inverse:
+        for alpha in (14.0, 16.0):
+            s = Scenario.from_dimensionless(alpha=alpha, Omega=1 / inv, eta=0.2)
+            assert region(alpha=alpha, Omega=1 / inv, eta=0.2) == 3
+            sol = solve(s, 50 * s.period_b)
+            last = [e.kind for e in sol.events if e.t > 49 * s.period_b]
+            assert last == ["reversal"] * 6, (inv, alpha, last)
+    (family,) = json.loads((out / "summary.json").read_text())["sources"]["reference"][
+        "sliding_families"
+    ]
+    assert family["reversals"] == 6 and family["near_inverse_omega"] == 3
+    assert family["cells"] == 4
+    assert family["inverse_omega"] == pytest.approx(list(inverse), rel=1e-12)
+    assert family["below_g0_inverse_omega"] == pytest.approx(list(inverse), rel=1e-12)
+    assert family["lower_edge_alpha_over_eta"] == pytest.approx([70.0, 70.0], rel=1e-12)
+    assert "6 reversals next to 1/Omega = 3 in 4 cells" in " ".join(done.stdout.split())
+    assert imread(out / "atlas-reference.png").ndim == 3
+
+
 def test_tasks_without_rows_are_stored_and_resumed(tmp_path):
     """Only the sliding cycle: a strip and three engine cells below g0 have no rows. Each
     is stored as a file without rows (before: ``KeyError: "['source'] not found in
@@ -450,17 +485,20 @@ def test_resume_recomputes_an_unreadable_task_file(tmp_path):
     assert kept.stat().st_mtime_ns == mtime
 
 
+@pytest.mark.parametrize("scaled", [False, True])
 @pytest.mark.parametrize("log", [False, True])
-def test_the_regime_figure_draws_at_the_grid_bounds(tmp_path, log):
+def test_the_regime_figure_draws_at_the_grid_bounds(tmp_path, log, scaled):
     """The widest grids the axes accept draw (a linear one puts cells at negative Omega
-    edges, a log one spans twelve decades), with a hatched cell and the exact edge."""
+    edges, a log one spans twelve decades), with hatched cells and the exact edge, against
+    (Omega, alpha) and against (1/Omega, alpha/eta)."""
     omega = Axis("Omega", 1e-6, 1e6, 3, log=log)
     alpha = Axis("alpha", 1e-3, 1e8, 3, log=log)
     cells = pd.DataFrame(
         [{"i_omega": i, "i_alpha": j, "Omega": o, "alpha": a, "reached": "stick",
           "verdict": "agrees", "contradicts_paper": i == j == 0, "contradicts_exact": False,
-          "cycle_possible": j == 2}
+          "cycle_possible": j == 2, "multi_reversal_slide": i == j == 1}
          for i, o in enumerate(omega.values()) for j, a in enumerate(alpha.values())]
     )  # fmt: skip
-    path = regime_figure(cells, 0.85, omega, alpha, "bounds", tmp_path / "atlas.png")
+    frame = Frame(0.85, scaled)
+    path = regime_figure(cells, frame, omega, alpha, "bounds", tmp_path / "atlas.png")
     assert imread(path).ndim == 3

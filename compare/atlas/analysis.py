@@ -38,6 +38,7 @@ __all__ = [
     "confusion",
     "engine_agreement",
     "exact_region",
+    "sliding_families",
     "summarize_atlas",
 ]
 
@@ -59,19 +60,23 @@ def cell_verdicts(rows: pd.DataFrame) -> pd.DataFrame:
     Columns: ``source, i_omega, i_alpha, Omega, alpha, region``, ``reached`` (the settled
     regimes in the order of `SETTLED`, joined by ``+``; empty when none settled), ``states``,
     ``settled`` (states that settled), ``failed``, ``bistable`` (both steady sticking
-    and steady sliding reached), and ``verdict``: ``"contradicts"`` when a settled
-    regime is one the region rules out (`FORBIDDEN`), ``"undecided"`` when no state
-    settled, else ``"agrees"``. The exact partition beside it (module docstring):
-    ``sticking_possible`` (eq. 9), ``cycle_eq21`` (eqs. 20-21 hold), ``cycle_possible``
-    (and certified a possible motion), ``sliding_possible`` (that, or a start settled
-    into a slide), ``exact_region`` (1-4 as Fig. 4's, from these), ``contradicts_paper``
-    and ``contradicts_exact``.
+    and steady sliding reached), ``multi_reversal_slide`` (a state settled into a period-1
+    slide of more than 2 reversals a period, `sliding_families`), and ``verdict``:
+    ``"contradicts"`` when a settled regime is one the region rules out (`FORBIDDEN`),
+    ``"undecided"`` when no state settled, else ``"agrees"``. The exact partition beside
+    it (module docstring): ``sticking_possible`` (eq. 9), ``cycle_eq21`` (eqs. 20-21
+    hold), ``cycle_possible`` (and certified a possible motion), ``sliding_possible``
+    (that, or a start settled into a slide), ``exact_region`` (1-4 as Fig. 4's, from
+    these), ``contradicts_paper`` and ``contradicts_exact``.
     """
     if rows.empty:
         raise ValueError("rows must hold at least one atlas row, got an empty table")
     regime = rows["regime"]
     flags = rows.assign(
         _settled=~regime.isin(["not settled", "failed"]),
+        _multi=regime.eq("slide")
+        & rows["period_multiple"].eq(1)
+        & rows["reversals_per_period"].gt(2.0),
         _failed=regime.eq("failed"),
         **{f"_{name}": regime.eq(name) for name in SETTLED},
     )
@@ -84,6 +89,7 @@ def cell_verdicts(rows: pd.DataFrame) -> pd.DataFrame:
             states=("state", "size"),
             settled=("_settled", "sum"),
             failed=("_failed", "sum"),
+            multi_reversal_slide=("_multi", "any"),
             **{f"_{name}": (f"_{name}", "any") for name in SETTLED},
         )
         .reset_index()
@@ -140,6 +146,48 @@ def _exact_partition(cells: pd.DataFrame, rows: pd.DataFrame) -> pd.DataFrame:
     return cells.drop(columns=["_stayed"])
 
 
+def sliding_families(rows: pd.DataFrame) -> list[dict[str, Any]]:
+    """The sliding orbits beyond the symmetric cycle among ``rows`` (one source): states
+    settled into a period-1 slide with more than 2 reversals per surface period (the
+    6-reversal wedges next to odd 1/Omega), one family per reversal count and nearest odd
+    integer n of 1/Omega.
+
+    Each family (JSON-ready): ``reversals`` per period, ``near_inverse_omega`` n,
+    ``cells`` holding such a state, ``inverse_omega`` [min, max] of their columns,
+    ``below_g0_inverse_omega`` the same over those cells with alpha < g0 (eq. 22: they
+    contradict region 3; None when none), and ``lower_edge_alpha_over_eta`` [min, max]
+    over the columns of each column's lowest alpha/eta with such a state (the wedge's
+    lower edge, fixed in alpha/eta by the scaling law).
+    """
+    slides = rows[
+        (rows["regime"] == "slide")
+        & (rows["period_multiple"] == 1)
+        & (rows["reversals_per_period"] > 2.0)
+    ]
+    cells = slides.drop_duplicates(["i_omega", "i_alpha"]).assign(
+        _inv=lambda t: 1.0 / t["Omega"],
+        _scaled=lambda t: t["alpha"] / t["eta"],
+        _below=lambda t: t["alpha"] < g0(Omega=t["Omega"].to_numpy(), eta=t["eta"].to_numpy()),
+    )
+    cells = cells.assign(_n=2 * np.round((cells["_inv"] - 1) / 2) + 1)
+
+    def span(values: pd.Series) -> list[float] | None:
+        return [float(values.min()), float(values.max())] if len(values) else None
+
+    families = []
+    for (reversals, n), one in cells.groupby(["reversals_per_period", "_n"], sort=True):
+        edges = one.groupby("i_omega")["_scaled"].min()
+        families.append({
+            "reversals": int(reversals),
+            "near_inverse_omega": int(n),
+            "cells": len(one),
+            "inverse_omega": span(one["_inv"]),
+            "below_g0_inverse_omega": span(one.loc[one["_below"], "_inv"]),
+            "lower_edge_alpha_over_eta": span(edges),
+        })  # fmt: skip
+    return families
+
+
 def engine_agreement(rows: pd.DataFrame) -> pd.DataFrame:
     """Every engine row beside the reference row of the same cell and initial state.
 
@@ -165,7 +213,8 @@ def confusion(agreement: pd.DataFrame, source: str) -> pd.DataFrame:
 def summarize_atlas(rows: pd.DataFrame) -> dict[str, Any]:
     """The atlas in numbers, per source (JSON-ready): cells and states, how many settled,
     the verdicts against the analytic regions, bistable cells, the regimes, the median
-    compute time per cell, and for engines the agreement with the reference (over all
+    compute time per cell, the sliding families beyond the symmetric cycle
+    (`sliding_families`), and for engines the agreement with the reference (over all
     states, and over the states both settled: where a difference is a wrong regime, not
     a slower or faster approach) and the confusion matrix."""
     cells = cell_verdicts(rows)
@@ -194,6 +243,7 @@ def summarize_atlas(rows: pd.DataFrame) -> dict[str, Any]:
             "contradicts_exact": int(one["contradicts_exact"].sum()),
             "bistable_cells_by_region": counts(one.loc[one["bistable"], "region"]),
             "median_seconds_per_cell": float(wall.median()),
+            "sliding_families": sliding_families(mine),
         }
         if source != REFERENCE:
             both = agreement[agreement["source"] == source]

@@ -10,6 +10,7 @@ partition (`compare.atlas.analysis.cell_verdicts`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ from reference.maps import f0, g0
 from ..files import atomic_write
 from .cells import SETTLED, Axis
 
-__all__ = ["OUTCOMES", "agreement_figure", "regime_figure"]
+__all__ = ["OUTCOMES", "Frame", "agreement_figure", "regime_figure"]
 
 #: What a cell's initial states settled into (`cell_verdicts`' ``reached``), and colours.
 OUTCOMES: dict[str, str] = {
@@ -62,24 +63,49 @@ def _grid(cells: pd.DataFrame, column: str, omega: Axis, alpha: Axis) -> NDArray
     return image
 
 
-def _curves(ax: Axes, eta: float, omega: Axis, alpha: Axis) -> None:
+@dataclass(frozen=True)
+class Frame:
+    """What a figure is drawn against: (Omega, alpha), or with ``scaled`` (1/Omega,
+    alpha/eta) -- the frame in which a never-sticking motion does not depend on eta
+    (the scaling law, `reference.orbits`) and the 6-reversal slides sit next to odd 1/Omega."""
+
+    eta: float
+    scaled: bool = False
+
+    def x(self, omega: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Horizontal coordinate of ``omega``."""
+        return 1.0 / omega if self.scaled else omega
+
+    def y(self, alpha: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Vertical coordinate of ``alpha``."""
+        return alpha / self.eta if self.scaled else alpha
+
+
+def _curves(ax: Axes, frame: Frame, omega: Axis, alpha: Axis) -> None:
     om = np.linspace(omega.start, omega.stop, 2000)
+    x, y = frame.x, frame.y
     with np.errstate(divide="ignore", invalid="ignore"):
-        ax.plot(om, f0(om), "k-", lw=1.4, label="f0 (eq. 9)")
-        ax.plot(om, g0(Omega=om, eta=eta), "w-", lw=1.4)  # a white halo: readable on every colour
-        ax.plot(om, g0(Omega=om, eta=eta), "k:", lw=1.2, label="g0 (eq. 22)")
-    ax.set_xlim(omega.start, omega.stop)
-    ax.set_ylim(alpha.start, alpha.stop)
+        ax.plot(x(om), y(f0(om)), "k-", lw=1.4, label="f0 (eq. 9)")
+        g = y(g0(Omega=om, eta=frame.eta))
+        ax.plot(x(om), g, "w-", lw=1.4)  # a white halo: readable on every colour
+        ax.plot(x(om), g, "k:", lw=1.2, label="g0 (eq. 22)")
+    ax.set_xlim(*sorted(x(np.array([omega.start, omega.stop]))))
+    ax.set_ylim(*y(np.array([alpha.start, alpha.stop])))
     ax.set_xscale("log" if omega.log else "linear")
     ax.set_yscale("log" if alpha.log else "linear")
-    ax.set_xlabel("Omega = omega_b / omega")
-    ax.set_ylabel("alpha = A / x_s")
+    if frame.scaled:
+        ax.set_xlabel("1 / Omega = omega / omega_b")
+        ax.set_ylabel(f"alpha / eta = A / (x_s eta), eta = {frame.eta:g}")
+    else:
+        ax.set_xlabel("Omega = omega_b / omega")
+        ax.set_ylabel("alpha = A / x_s")
 
 
 def _outline(
     ax: Axes,
     cells: pd.DataFrame,
     column: str,
+    frame: Frame,
     omega: Axis,
     alpha: Axis,
     colour: str,
@@ -91,34 +117,36 @@ def _outline(
     if not mask.any():
         return
     if omega.count < 2 or alpha.count < 2:
-        ax.plot(cells.loc[mask, "Omega"], cells.loc[mask, "alpha"], colour + "x", ms=5,
+        ax.plot(frame.x(cells.loc[mask, "Omega"].to_numpy()),
+                frame.y(cells.loc[mask, "alpha"].to_numpy()), colour + "x", ms=5,
                 label=label)  # fmt: skip
         return
     image = _grid(cells.assign(_m=mask.astype(float)), "_m", omega, alpha)
     with rc_context({"hatch.color": colour, "hatch.linewidth": 0.6}):
-        ax.contourf(omega.values(), alpha.values(), image, levels=[0.5, 1.5], colors="none",
-                    hatches=[hatch])  # fmt: skip
+        ax.contourf(frame.x(omega.values()), frame.y(alpha.values()), image,
+                    levels=[0.5, 1.5], colors="none", hatches=[hatch])  # fmt: skip
     ax.fill([], [], facecolor="none", edgecolor=colour, hatch=hatch, lw=0, label=label)
 
 
-def _exact_boundary(ax: Axes, cells: pd.DataFrame, omega: Axis, alpha: Axis) -> None:
+def _exact_boundary(ax: Axes, cells: pd.DataFrame, frame: Frame, omega: Axis, alpha: Axis) -> None:
     """The edge of the cells where the symmetric cycle is a possible motion (certified)."""
     image = _grid(cells.assign(_c=cells["cycle_possible"].astype(float)), "_c", omega, alpha)
     if omega.count < 2 or alpha.count < 2 or not (0 < np.nansum(image) < image.size):
         return
-    ax.contour(omega.values(), alpha.values(), image, levels=[0.5], colors="#c0392b",
-               linewidths=1.6, linestyles="--", zorder=5)  # fmt: skip
+    ax.contour(frame.x(omega.values()), frame.y(alpha.values()), image, levels=[0.5],
+               colors="#c0392b", linewidths=1.6, linestyles="--", zorder=5)  # fmt: skip
     ax.plot([], [], "--", color="#c0392b", lw=1.6,
             label="exact: edge of the symmetric cycle as a possible motion")  # fmt: skip
 
 
 def regime_figure(
-    cells: pd.DataFrame, eta: float, omega: Axis, alpha: Axis, title: str, path: Path
+    cells: pd.DataFrame, frame: Frame, omega: Axis, alpha: Axis, title: str, path: Path
 ) -> Path:
     """Each cell coloured by the regimes its initial states settled into, the cells that
     contradict the paper crossed out (and any that contradicts the exact partition
-    ringed), f0, g0 and the exact boundary of the symmetric cycle as a possible motion
-    drawn over it; written to ``path``."""
+    ringed), those with a slide of more than 2 reversals a period hatched, f0, g0 and
+    the exact boundary of the symmetric cycle as a possible motion drawn over it, in
+    ``frame``; written to ``path``."""
     names = list(OUTCOMES)
     codes = cells.assign(_code=cells["reached"].map({n: k for k, n in enumerate(names)}))
     image = _grid(codes, "_code", omega, alpha)
@@ -126,12 +154,15 @@ def regime_figure(
     ax = fig.add_subplot()
     cmap = ListedColormap(list(OUTCOMES.values()))
     norm = BoundaryNorm(np.arange(len(names) + 1) - 0.5, len(names))
-    ax.pcolormesh(_edges(omega), _edges(alpha), image, cmap=cmap, norm=norm)
-    _outline(ax, cells, "contradicts_paper", omega, alpha, "k", "xxxx", "contradicts the paper")
-    _outline(ax, cells, "contradicts_exact", omega, alpha, "r", "oo",
+    ax.pcolormesh(frame.x(_edges(omega)), frame.y(_edges(alpha)), image, cmap=cmap, norm=norm)
+    _outline(ax, cells, "contradicts_paper", frame, omega, alpha, "k", "xxxx",
+             "contradicts the paper")  # fmt: skip
+    _outline(ax, cells, "contradicts_exact", frame, omega, alpha, "r", "oo",
              "contradicts the exact partition")  # fmt: skip
-    _exact_boundary(ax, cells, omega, alpha)
-    _curves(ax, eta, omega, alpha)
+    _outline(ax, cells, "multi_reversal_slide", frame, omega, alpha, "#1f3b73", "////",
+             "slide with > 2 reversals a period")  # fmt: skip
+    _exact_boundary(ax, cells, frame, omega, alpha)
+    _curves(ax, frame, omega, alpha)
     present = [n for n in names if (cells["reached"] == n).any()]
     handles = [Patch(color=OUTCOMES[n], label=OUTCOME_LABELS.get(n, n)) for n in present]
     lines, labels = ax.get_legend_handles_labels()
@@ -142,13 +173,13 @@ def regime_figure(
 
 
 def agreement_figure(
-    agreement: pd.DataFrame, eta: float, omega: Axis, alpha: Axis, path: Path
+    agreement: pd.DataFrame, frame: Frame, omega: Axis, alpha: Axis, path: Path
 ) -> Path:
     """One panel per engine source: each cell coloured by the share of the initial states
     the engine settled whose regime is the reference's (red: a wrong regime); cells where
     the engine settled none within the horizon in pale blue (a slow approach, not a wrong
     regime: the reference shoots its orbits, an engine only follows its sections), grey
-    where a run failed; f0 and g0 drawn over it."""
+    where a run failed; f0 and g0 drawn over it, in ``frame``."""
     sources = sorted(agreement["source"].unique())
     settled = agreement["regime"].isin(SETTLED)
     per_cell = (
@@ -175,10 +206,11 @@ def agreement_figure(
         ax = fig.add_subplot(rows, cols, k + 1)
         one = per_cell[per_cell["source"] == source]
         image = _grid(one, "share", omega, alpha)
-        mesh = ax.pcolormesh(_edges(omega), _edges(alpha), image, cmap=cmap, vmin=0, vmax=1)
+        x, y = frame.x(_edges(omega)), frame.y(_edges(alpha))
+        mesh = ax.pcolormesh(x, y, image, cmap=cmap, vmin=0, vmax=1)
         unsettled = np.ma.masked_not_equal(_grid(one, "unsettled", omega, alpha), 1.0)
-        ax.pcolormesh(_edges(omega), _edges(alpha), unsettled, cmap=pale, vmin=0, vmax=1)
-        _curves(ax, eta, omega, alpha)
+        ax.pcolormesh(x, y, unsettled, cmap=pale, vmin=0, vmax=1)
+        _curves(ax, frame, omega, alpha)
         mine = agreement[agreement["source"] == source]
         mine_settled = mine[mine["regime"].isin(SETTLED)]
         agree = 100 * mine_settled["agrees"].mean() if len(mine_settled) else float("nan")
@@ -192,5 +224,5 @@ def agreement_figure(
                       fontsize=6, loc="upper right")  # fmt: skip
     if mesh is not None:
         fig.colorbar(mesh, ax=fig.axes, label="settled states in the reference regime")
-    fig.suptitle(f"Engine regimes against the exact reference, eta = {eta:g}", fontsize=10)
+    fig.suptitle(f"Engine regimes against the exact reference, eta = {frame.eta:g}", fontsize=10)
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))

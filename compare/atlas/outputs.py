@@ -12,7 +12,7 @@ import pandas as pd
 from ..files import atomic_write
 from .analysis import cell_verdicts, engine_agreement, summarize_atlas
 from .cells import INITIAL_STATES
-from .figures import agreement_figure, regime_figure
+from .figures import Frame, agreement_figure, regime_figure
 from .sweep import Sweep
 
 __all__ = ["SweepOutputs", "write_outputs"]
@@ -27,15 +27,19 @@ class SweepOutputs:
     summary: dict[str, Any]
 
 
-def write_outputs(sweep: Sweep, rows: pd.DataFrame, out: Path) -> SweepOutputs:
+def write_outputs(
+    sweep: Sweep, rows: pd.DataFrame, out: Path, *, scaled: bool = False
+) -> SweepOutputs:
     """Write ``summary.json``, one regime map per source (``atlas-<source>.png``) and, with
-    engines, ``agreement.png`` into ``out``."""
+    engines, ``agreement.png`` into ``out``; the figures against (1/Omega, alpha/eta)
+    with ``scaled`` (`Frame`)."""
     cells = cell_verdicts(rows)
     summary = {"sweep": sweep.to_json(), "sources": summarize_atlas(rows)}
     summary_path = atomic_write(
         out / "summary.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2))
     )
     states = [s for s in sweep.states if s in INITIAL_STATES]
+    frame = Frame(sweep.eta, scaled)
     figures = []
     for source, one in cells.groupby("source", observed=True):
         title = (
@@ -43,13 +47,11 @@ def write_outputs(sweep: Sweep, rows: pd.DataFrame, out: Path) -> SweepOutputs:
             f"states ({', '.join(states)}), up to {sweep.periods} surface periods"
         )
         figures.append(
-            regime_figure(
-                one, sweep.eta, sweep.omega, sweep.alpha, title, out / f"atlas-{source}.png"
-            )
+            regime_figure(one, frame, sweep.omega, sweep.alpha, title, out / f"atlas-{source}.png")
         )
     if sweep.engines:
         agreement = engine_agreement(rows)
         figures.append(
-            agreement_figure(agreement, sweep.eta, sweep.omega, sweep.alpha, out / "agreement.png")
+            agreement_figure(agreement, frame, sweep.omega, sweep.alpha, out / "agreement.png")
         )
     return SweepOutputs(summary_path, tuple(figures), summary)

@@ -772,6 +772,14 @@ def sweep_command(
             f"{FIRST_LOOKS}, then every {CHUNK_PERIODS}).",
         ),
     ] = False,
+    scaled_axes: Annotated[
+        bool,
+        typer.Option(
+            "--scaled-axes",
+            help="Draw the figures against 1/Omega and alpha/eta, where never-sticking "
+            "motions do not depend on eta (default: against Omega and alpha).",
+        ),
+    ] = False,
     force: ForceOpt = False,
     no_limit: NoLimitOpt = False,
 ) -> None:
@@ -805,7 +813,7 @@ def sweep_command(
                              progress=bar, note=_note)  # fmt: skip
         finally:
             bar.stop()
-        written = write_outputs(sweep, rows, out)
+        written = write_outputs(sweep, rows, out, scaled=scaled_axes)
     except InputError as exc:
         _fail_input(exc)
     except (KeyboardInterrupt, ClusterInterrupted) as exc:

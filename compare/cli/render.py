@@ -220,3 +220,19 @@ def print_atlas(summary: dict[str, Any]) -> None:
         f"{source} {e['median_seconds_per_cell']:.2g} s" for source, e in summary["sources"].items()
     )
     out_console.print(f"compute per cell (median): {seconds}")
+    for source, e in summary["sources"].items():
+        for f in e["sliding_families"]:
+            below = f["below_g0_inverse_omega"]
+            out_console.print(
+                f"{source}: period-1 slides with {f['reversals']} reversals next to 1/Omega = "
+                f"{f['near_inverse_omega']} in {f['cells']} cells, 1/Omega "
+                f"{_span(f['inverse_omega'])} ("
+                + ("none below g0" if below is None else f"below g0 {_span(below)}")
+                + f"), lower edge alpha/eta {_span(f['lower_edge_alpha_over_eta'], '.0f')}"
+            )
+
+
+def _span(values: list[float], spec: str = ".3f") -> str:
+    """``[low, high]`` as ``low-high`` (one number when they are equal)."""
+    low, high = (format(v, spec) for v in values)
+    return low if low == high else f"{low}-{high}"
