@@ -350,14 +350,14 @@ EXAMPLE = Path(str(resources.files("compare.suite") / "thresholds.example.toml")
 
 def test_thresholds_example_holds_on_a_real_suite_run(tmp_path: Path) -> None:
     """The shipped example on the default suite's accuracy case and its continuous stick,
-    run by pymunk (the fastest engine) at every step of the suite: no bound is broken,
-    and every check but drake-continuous's selects rows."""
+    run by pymunk (the fastest engine) and box2d (the fastest float32 one) at every step
+    of the suite: no bound is broken, and every check but drake-continuous's selects rows."""
     assert EXAMPLE.is_file()  # package data: compare/suite/*.toml
     checks = load_thresholds(EXAMPLE)
     default = load_suite(default_suite_path())
     picked = tuple(s for s in default.scenarios if s.name in ("native-stick-slip", "stick"))
     suite = Suite("example", "", picked, default.source)
-    results = run_suite(suite, tmp_path, engines=["pymunk"]).results
+    results = run_suite(suite, tmp_path, engines=["pymunk", "box2d"]).results
     assert violations(checks, results) == []
     for check in checks:
         rows = results
