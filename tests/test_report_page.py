@@ -105,3 +105,14 @@ def test_tables_sort_on_click(page) -> None:  # type: ignore[no-untyped-def]
     descending = _values(table, index)
     assert descending == sorted(ascending, reverse=True)
     assert "▼" in header.evaluate("h => getComputedStyle(h, '::after').content")
+
+
+def test_numbers_align_right_and_text_left(page) -> None:  # type: ignore[no-untyped-def]
+    """Readable detail: in the tables of runs, numbers right (digits line up), text left."""
+    tab, _ = page
+    row = tab.locator("table.runs tbody tr").first
+    names = tab.locator("table.runs").first.locator("thead th").all_text_contents()
+    align = [c.evaluate("c => getComputedStyle(c).textAlign") for c in row.locator("td").all()]
+    by_name = dict(zip(names, align, strict=True))
+    assert by_name["engine variant"] == "left" and by_name["friction"] == "left"
+    assert by_name["dt [s]"] == "right" and by_name["max |x − x_ref| [x_s]"] == "right"

@@ -54,6 +54,10 @@ ZOOM_PERIODS = 2.0
 ENVELOPE_BINS = 400
 #: The reference drawn over the engines: thin and dark, so the engine beneath shows.
 REFERENCE_STYLE: dict[str, Any] = {"color": "black", "lw": 0.9, "ls": (0, (4, 2)), "zorder": 5}
+#: The reference under a whole run: a wide grey band beneath the engine's line, which shows
+#: where the two part (dashes over many cycles are noise to the eye, the zoom beside it
+#: compares them, and they weigh ~10 % of a page's figures as PNG).
+WHOLE_RUN_REFERENCE_STYLE: dict[str, Any] = {"color": "0.6", "lw": 3.2, "zorder": 1}
 #: Marker of each friction mode in the cost-accuracy chart.
 MODE_MARKERS = {"native": "*", "switch": "o", "kinetic": "s", "static": "^"}
 
@@ -241,7 +245,8 @@ def scenario_figures(
     `compare.engine_runs.headline`): the whole run, a zoom of `ZOOM_PERIODS` natural
     periods on each side of the run's largest error, and |x - x_ref| / x_s over time from
     the first sample after t = 0 (at t = 0 both start from the same state). The reference
-    is drawn on top, dashed, so the engine's line stays visible beneath it.
+    is drawn in the zoom on top, dashed, so the engine's line stays visible beneath it,
+    and in the whole run as a grey band beneath the engine's line.
     """
     ok = [r for r in runs if r.ok]
     picked = set(headline([EngineRun.of(r.run) for r in ok]))
@@ -250,7 +255,7 @@ def scenario_figures(
     fine = np.arange(0.0, spec.t_end, min(spec.dts[0], s.period_n / 200))
     ref = sol.sample(fine)
     rows = max(len(shown), 1)
-    fig = MplFigure(layout="constrained", figsize=(13, 2.1 * rows + 0.5))
+    fig = MplFigure(layout="constrained", figsize=(12, 1.8 * rows + 0.5))
     for i, run in enumerate(shown):
         whole, zoom, err = (fig.add_subplot(rows, 3, 3 * i + k) for k in (1, 2, 3))
         exact = sol.sample(run.t)
@@ -262,7 +267,9 @@ def scenario_figures(
         )
         for ax in (whole, zoom):
             ax.plot(run.t / s.period_n, run.x / s.x_s, color=color, lw=1.4, label=run.run.variant)
-            ax.plot(ref.t / s.period_n, ref.x / s.x_s, label="reference (exact)", **REFERENCE_STYLE)
+        zoom.plot(ref.t / s.period_n, ref.x / s.x_s, label="reference (exact)", **REFERENCE_STYLE)
+        whole.plot(ref.t / s.period_n, ref.x / s.x_s, label="reference (exact)",
+                   **WHOLE_RUN_REFERENCE_STYLE)  # fmt: skip
         end = spec.t_end / s.period_n
         lo = max(t_worst / s.period_n - ZOOM_PERIODS, 0.0)
         hi = min(t_worst / s.period_n + ZOOM_PERIODS, end)
@@ -281,7 +288,8 @@ def scenario_figures(
             ylabel="|x - x_ref| / x_s", title=f"error, upper envelope (max {error.max():.2g} x_s)"
         )
         if i == 0:
-            zoom.legend(fontsize=7, loc="upper right")
+            for ax in (whole, zoom):
+                ax.legend(fontsize=7, loc="upper right")
         if i == rows - 1:
             for ax in (whole, zoom, err):
                 ax.set_xlabel("t / T_n (natural periods)")

@@ -95,7 +95,8 @@ def _missing(value: Any) -> bool:
 
 
 def _table(frame: pd.DataFrame, columns: Sequence[Column], *, css: str = "") -> str:
-    """A sortable HTML table of ``frame``'s ``columns`` (click a header to sort)."""
+    """A sortable HTML table of ``frame``'s ``columns`` (click a header to sort); a number
+    cell carries its sort key (``data-v``), which also right-aligns it (`STYLE`)."""
     head = "".join(
         f'<th class="{"num" if c.numeric else "text"}">{html.escape(c.header)}</th>'
         for c in columns
@@ -106,12 +107,10 @@ def _table(frame: pd.DataFrame, columns: Sequence[Column], *, css: str = "") -> 
         for c in columns:
             value = row.get(c.key)
             if c.show is None:
-                cells.append(
-                    f'<td class="text">{html.escape("" if _missing(value) else str(value))}</td>'
-                )
-            else:
-                sort = "NaN" if _missing(value) else repr(float(value))
-                cells.append(f'<td class="num" data-v="{sort}">{c.show(value)}</td>')
+                cells.append(f"<td>{html.escape('' if _missing(value) else str(value))}</td>")
+            else:  # the sort key to 7 digits: the page shows 2 to 4 (and stays small)
+                sort = "NaN" if _missing(value) else f"{float(value):.7g}"
+                cells.append(f'<td data-v="{sort}">{c.show(value)}</td>')
         body.append(f"<tr>{''.join(cells)}</tr>")
     return (
         f'<table class="sortable {css}"><thead><tr>{head}</tr></thead>'
@@ -411,8 +410,8 @@ h1 { font-size: 22px; margin: 0.2em 0; }
 table { border-collapse: collapse; font-size: 12px; margin: 0.6em 0; }
 th, td { border: 1px solid #ccc; padding: 2px 6px; vertical-align: top; }
 th { background: #f0f0f0; }
-td.num, th.num { text-align: right; font-variant-numeric: tabular-nums; }
-td.text, th.text { text-align: left; }
+td[data-v], th.num { text-align: right; font-variant-numeric: tabular-nums; }
+td, th.text { text-align: left; }
 table.sortable th { cursor: pointer; user-select: none; }
 table.sortable th[data-order="asc"]::after { content: " ▲"; }
 table.sortable th[data-order="desc"]::after { content: " ▼"; }
