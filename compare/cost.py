@@ -201,23 +201,25 @@ REFERENCE_CELL_SECONDS = 4.7e-4
 LIMIT_SECONDS = 24 * 3600.0
 
 
-def run_seconds(run: EngineRun, t_end: float) -> float:
-    """Estimated wall seconds of one engine run from t = 0 to ``t_end`` [s].
+#: What a run of a configuration never measured here (an engine plug-in's) is counted at:
+#: below the fixed-step rates of the tables above (the slowest, 7.6e3, MJX's switch) but
+#: those of the GPU engines run on the CPU, so that its estimate errs long.
+UNMEASURED_STEPS_PER_SECOND = 1e3
 
-    Raises
-    ------
-    KeyError
-        For a variant, mode or profile that was never measured (rerun `measure`).
-    """
+
+def run_seconds(run: EngineRun, t_end: float) -> float:
+    """Estimated wall seconds of one engine run from t = 0 to ``t_end`` [s]; a
+    configuration never measured (`measure`) at `UNMEASURED_STEPS_PER_SECOND`."""
     return float(_run_seconds(run, np.asarray(t_end, dtype=float)))
 
 
 def _run_seconds(run: EngineRun, t_end: NDArray[np.float64]) -> NDArray[np.float64]:
     """`run_seconds` of ``run`` for each of the horizons ``t_end``."""
-    start, key = START_SECONDS[run.variant], (run.variant, run.friction, run.profile)
+    start, key = START_SECONDS.get(run.variant, 0.0), (run.variant, run.friction, run.profile)
     if run.variant in ADAPTIVE:
         return start + t_end * SECONDS_PER_SIMULATED_SECOND[key]
-    return start + np.ceil(t_end / run.dt - 1e-9) / STEPS_PER_SECOND[key]
+    rate = STEPS_PER_SECOND.get(key, UNMEASURED_STEPS_PER_SECOND)
+    return start + np.ceil(t_end / run.dt - 1e-9) / rate
 
 
 def estimate_seconds(runs: Iterable[tuple[EngineRun, float]], *, workers: int = 1) -> float:
