@@ -32,7 +32,7 @@ from compare.suite.suite_file import (
     parse_suite,
 )
 from compare.suite.thresholds import check_plan, load_thresholds, violations
-from engines import PLUGINS, PROFILES, REGISTRY
+from engines import BUILT_IN, PROFILES, REGISTRY
 from reference import Scenario
 
 #: The default suite's stick-slip case (alpha = 3, Omega = 0.4, eta = 2/3 on the wiper
@@ -286,9 +286,7 @@ def test_sweep_force_replaces_the_earlier_sweep_and_says_its_cost(tmp_path: Path
 
 def test_every_engine_run_configuration_has_a_measured_cost() -> None:
     """Every built-in one (a plug-in's is counted at UNMEASURED_STEPS_PER_SECOND)."""
-    for variant, engine in REGISTRY.items():
-        if variant in PLUGINS:
-            continue
+    for variant, engine in BUILT_IN.items():
         assert variant in START_SECONDS, variant
         table = SECONDS_PER_SIMULATED_SECOND if variant in ADAPTIVE else STEPS_PER_SECOND
         for friction in engine.capabilities.friction_modes:

@@ -17,7 +17,7 @@ import pandas as pd
 from test_engine_registry import CASES
 
 import engines
-from engines import PLUGINS, REGISTRY
+from engines import REGISTRY
 
 BIN = Path(sys.executable).parent
 #: The adapters' stick-slip case (alpha 3, Omega 0.5, eta 2/3), one surface period.
@@ -27,7 +27,7 @@ CASE = ("--alpha", "3", "--omega", "0.5", "--eta", "0.6666666666666666", "--peri
 def test_the_example_plug_in_is_registered_through_its_entry_point() -> None:
     engine = engines.get("example-euler")
     assert type(engine).__module__ == "stickslip_example_plugin"  # no stickslip code names it
-    assert PLUGINS == {"example-euler": "stickslip-example-plugin"}
+    assert REGISTRY.plugins == {"example-euler": "stickslip-example-plugin"}
     assert engine.version == "0.1.0" and engine.available()
 
 
@@ -87,7 +87,7 @@ def test_broken_plug_ins_are_left_out_with_the_reason(tmp_path: Path) -> None:
     (info / "entry_points.txt").write_text(BROKEN)
     env_path = f"{tmp_path}:{Path(__file__).parent / 'plugin'}"
     done = subprocess.run(
-        [sys.executable, "-c", "import engines; print(sorted(engines.PLUGINS)); "
+        [sys.executable, "-c", "import engines; print(sorted(engines.REGISTRY.plugins)); "
          "print(type(engines.REGISTRY['pymunk']).__name__)"],
         capture_output=True, text=True, env={"PYTHONPATH": env_path, "PATH": "/usr/bin:/bin"},
     )  # fmt: skip
@@ -103,3 +103,16 @@ def test_broken_plug_ins_are_left_out_with_the_reason(tmp_path: Path) -> None:
     }
     for name, reason in why.items():
         assert any(f"'{name}'" in line and reason in line for line in warned), (name, warned)
+
+
+def test_a_plug_in_imported_before_the_registry_registers(tmp_path: Path) -> None:
+    """A user's script that imports their adapter first (which imports engines.base, and
+    so engines, as it loads) still finds it in the registry, with no warning."""
+    done = subprocess.run(
+        [sys.executable, "-W", "error::UserWarning", "-c",
+         "import stickslip_example_plugin, engines; print(engines.get('example-euler').name)"],
+        capture_output=True, text=True,
+        env={"PYTHONPATH": str(Path(__file__).parent / "plugin"), "PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "example-euler" and "Warning" not in done.stderr
