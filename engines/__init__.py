@@ -14,6 +14,7 @@ from .mjx_adapter import MjxEngine
 from .mujoco_adapter import MujocoContact, MujocoJoint
 from .physx_adapter import PhysxEngine
 from .pymunk_adapter import PymunkEngine
+from .simbody_adapter import SimbodyExponential, SimbodyHuntCrossley
 
 REGISTRY: dict[str, Engine] = {}
 REGISTRY["mujoco-joint"] = MujocoJoint()
@@ -26,6 +27,8 @@ REGISTRY["drake-discrete"] = DrakeDiscrete()
 REGISTRY["box2d"] = Box2DEngine()
 REGISTRY["physx"] = PhysxEngine()
 REGISTRY["mjx"] = MjxEngine()
+REGISTRY["simbody-hc"] = SimbodyHuntCrossley()
+REGISTRY["simbody-ecf"] = SimbodyExponential()
 
 
 def get(name: str) -> Engine:

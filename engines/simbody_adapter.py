@@ -1,0 +1,443 @@
+"""Simbody (OpenSim 4.6) adapters: the wiper block on a plate with Simbody's two smooth
+contact models, in double precision with an error-controlled integrator.
+
+Both variants build an `opensim.Model` (y up, x along the plate) in which the block is a
+body of mass m on a `PlanarJoint` (x, y and the rotation about z; the rotation is locked,
+so the block cannot tip), the spring is a `SpringGeneralizedForce` -k x on the block's x
+coordinate (rest length 0), and the load P a `PrescribedForce` -P along y. A run is
+`Manager.integrate` to each step's end t = i dt in turn (one call per step of dt: the
+error-controlled integrator takes as many internal steps inside it as its accuracy
+needs, so dt is the sampling and the longest step, not a fixed step). The samples are
+the integrator's state at those times, and the forces are the contact model's at that
+state (exact for the sample, no momentum balance).
+
+- ``simbody-hc``: the plate is a body on a `SliderJoint` whose coordinate is prescribed,
+  x_b(t) = A sin(omega_b t) (`Sine` with ``setDefaultIsPrescribed``): it moves exactly on
+  its path and drags the block through the contact. A `ContactSphere` on the block presses
+  on a `ContactHalfSpace` fixed to the plate, under a `HuntCrossleyForce`: a compliant
+  normal force k delta^1.5 (1 + 1.5 c delta') and Simbody's smooth friction, a function
+  of the slip speed v: mu(v) = min(v / v_t, 1) (mu_d + 2 (mu_s - mu_d) / (1 + (v / v_t)^2))
+  (static, dynamic, transition velocity v_t; viscous 0). There is no stick: a held block
+  slides at the speed where mu(v) N is the friction it needs, up to ~v_t (a creep of
+  ~v_t / 2 on average over a stick).
+- ``simbody-ecf``: `ExponentialContactForce` (Simbody's exponential spring: an exponential
+  normal force, and friction by a spring-damper to an anchor point on the plane that
+  slides when the spring's force reaches mu N, with mu_s held until it slides and mu_k
+  while sliding: a true static/kinetic law with an elastic stick). OpenSim accepts its
+  contact plane only fixed in Ground, so the model is built in the plate's frame: the
+  block's x coordinate is x - x_b(t), and the frame's acceleration is an inertial force
+  -m x_b'' on the block, which with the spring's -k x_b(t) (the spring acts on the
+  relative coordinate, -k (x - x_b), plus this) is one `PrescribedForce`
+  (m omega_b^2 - k) A sin(omega_b t) along x. The plate is then exact by construction.
+
+OpenSim logs each `Manager.integrate` at its ``Info`` level, to stdout and to an
+``opensim.log`` file it opens in the working directory at its first message; its
+process-wide `Logger` is switched ``Off`` where the adapters import OpenSim (`_opensim`:
+the one engine-global setting they change, since setting a level back logs), so a run
+prints and writes nothing.
+
+Profiles: ``"default"`` is OpenSim's defaults (the `Manager`'s RungeKuttaMerson at its
+default accuracy 1e-5; HuntCrossley's transition velocity 0.01 m/s; the exponential
+spring's parameters, made for a person's foot on the floor); ``"tuned"`` the settings of
+`HC_TUNED` and `ECF_TUNED`, each measured (their comments).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from reference import Scenario, Trajectory
+
+from .base import Capabilities, Engine, RunSpec, Stepper
+
+__all__ = [
+    "ECF_TUNED",
+    "HC_TUNED",
+    "ExponentialSettings",
+    "HuntCrossleySettings",
+    "SimbodyExponential",
+    "SimbodyHuntCrossley",
+]
+
+#: The block's sphere radius [m] (HuntCrossley): a wiper lip's scale. With the rotation
+#: locked the radius enters only the normal stiffness.
+SPHERE_RADIUS = 5e-3
+#: HuntCrossley's stiffness [Pa-like: F = (4/3) E sqrt(R) delta^1.5 between two surfaces of
+#: this E] and dissipation c [s/m], in both profiles (OpenSim's defaults are 0: no
+#: contact; the model must choose them). 1e8 presses the sphere in by 3.5e-5 m (0.017 x_s)
+#: under N = 0.70 N; c = 1 damps the normal bounce at a slip's onset.
+HC_STIFFNESS = 1e8
+HC_DISSIPATION = 1.0
+#: Bracket [m] of the block's height search for the normal equilibrium (`_rest_height`).
+_ECF_HEIGHT_BRACKET = (-1e-2, 1e-2)
+
+
+@dataclass(frozen=True)
+class HuntCrossleySettings:
+    """Settings of a ``simbody-hc`` profile (None: OpenSim's default).
+
+    Attributes
+    ----------
+    transition_velocity : float or None
+        HuntCrossley's v_t [m/s] (default 0.01): the slip speed at which friction reaches
+        mu_s N.
+    accuracy : float or None
+        The `Manager`'s integrator accuracy (default 1e-5).
+    """
+
+    transition_velocity: float | None = None
+    accuracy: float | None = None
+
+
+@dataclass(frozen=True)
+class ExponentialSettings:
+    """Settings of a ``simbody-ecf`` profile (None: OpenSim's default).
+
+    Attributes
+    ----------
+    friction_elasticity : float or None
+        Stiffness of the friction spring to the anchor point [N/m] (default 2e4).
+    friction_viscosity : float or None
+        Its damping [N s/m] (default 282.8 = 2 sqrt(2e4 x 1 kg): critical for 1 kg).
+    settle_velocity : float or None
+        Slip speed [m/s] below which a sliding contact may settle to static (default 0.01).
+    accuracy : float or None
+        The `Manager`'s integrator accuracy (default 1e-5).
+    """
+
+    friction_elasticity: float | None = None
+    friction_viscosity: float | None = None
+    settle_velocity: float | None = None
+    accuracy: float | None = None
+
+
+#: ``simbody-hc`` ``"tuned"`` profile; measured on the stick-slip case (2 periods, dt 1e-5,
+#: native), max |x - x_ref| / x_s: v_t 1e-2 / 1e-3 / 1e-4 m/s at OpenSim's accuracy 1e-5
+#: give 3.7e-2 / 8.5e-2 / 8.9e-2 (the smaller v_t, the stiffer the stick, and the default
+#: accuracy lets it ring); at accuracy 1e-7 they give 3.7e-2 / 5.8e-3 / 3.0e-4 (1.2k steps
+#: of dt a second at 1e-4 against 4.4k at the defaults); accuracy 1e-9 is no better.
+HC_TUNED = HuntCrossleySettings(transition_velocity=1e-4, accuracy=1e-7)
+#: ``simbody-ecf`` ``"tuned"`` profile (see the adapter's tests for the measurements).
+ECF_TUNED = ExponentialSettings()
+
+
+def _opensim() -> Any:
+    """The `opensim` module, its process-wide `Logger` switched ``Off``.
+
+    OpenSim logs every `Manager.integrate` at its ``Info`` level to stdout and to an
+    ``opensim.log`` it opens in the working directory at its first message. The level
+    cannot be switched off for a run only: setting it back logs "Set log level to Info."
+    (to both). So the first use switches it off for the process, and it stays off.
+    """
+    import opensim
+
+    opensim.Logger.setLevel(opensim.Logger.Level_Off)
+    return opensim
+
+
+@dataclass
+class _Model:
+    """An OpenSim model ready to integrate, and how to read a sample off its state."""
+
+    model: Any
+    manager: Any
+    state: Any
+    #: The block's x and y coordinates (x relative to the plate for the ECF).
+    x: Any
+    y: Any
+    #: The contact force element.
+    contact: Any
+    #: The block's x is relative to the plate (the ECF's plate frame).
+    relative: bool
+
+
+def _block_on_planar_joint(model: Any, scenario: Scenario) -> tuple[Any, Any, Any]:
+    """The block body on a `PlanarJoint` to Ground (rotation locked), its spring and load;
+    returns the block body and its x and y coordinates."""
+    opensim = _opensim()
+    s = scenario
+    # Rotation is locked: the inertia only has to be positive.
+    block = opensim.Body("block", s.mass, opensim.Vec3(0), opensim.Inertia(1e-9, 1e-9, 1e-9))
+    model.addBody(block)
+    joint = opensim.PlanarJoint("planar", model.getGround(), block)
+    model.addJoint(joint)
+    rotation, x, y = (joint.upd_coordinates(i) for i in range(3))
+    rotation.setDefaultLocked(True)
+    spring = opensim.SpringGeneralizedForce(x.getName())
+    spring.setStiffness(s.stiffness)
+    spring.setRestLength(0.0)
+    spring.setViscosity(0.0)
+    model.addForce(spring)
+    return block, x, y
+
+
+def _manager(model: Any, state: Any, accuracy: float | None) -> Any:
+    """A `Manager` (RungeKuttaMerson, OpenSim's default) started at ``state``."""
+    opensim = _opensim()
+    manager = opensim.Manager(model)
+    manager.setIntegratorMethod(opensim.Manager.IntegratorMethod_RungeKuttaMerson)
+    if accuracy is not None:
+        manager.setIntegratorAccuracy(accuracy)
+    manager.initialize(state)
+    return manager
+
+
+class _SimbodyEngine(Engine):
+    """What the two Simbody variants share: the run (`_SimbodyStepper`), the equilibrium
+    height, the settings of a profile."""
+
+    package = "opensim"
+    distribution = "opensim"
+    _default_settings: ClassVar[Any]
+
+    def __init__(self, tuned: Any) -> None:
+        self.tuned = tuned
+
+    def _settings(self, spec: RunSpec) -> Any:
+        return self.tuned if spec.profile == "tuned" else self._default_settings
+
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        model = self._build(spec)
+        meta["settings"] = {k: v for k, v in asdict(self._settings(spec)).items()}
+        return _SimbodyStepper(spec, meta, model, self)
+
+    def _build(self, spec: RunSpec) -> _Model:
+        raise NotImplementedError
+
+    def forces(self, model: _Model) -> tuple[float, float]:
+        """Friction along x and normal force on the block [N] at the model's state."""
+        raise NotImplementedError
+
+    @staticmethod
+    def _rest_height(
+        model: _Model, forces: Any, normal: float, bracket: tuple[float, float]
+    ) -> float:
+        """The block height where the contact's normal force is ``normal`` at rest (the
+        normal force falls with height: bisection to double precision)."""
+        lo, hi = bracket
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            model.y.setValue(model.state, mid)
+            model.model.realizeDynamics(model.state)
+            if forces(model)[1] > normal:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
+
+class _SimbodyStepper(Stepper):
+    """A Simbody run in progress: the `Manager` integrating from its own state, one call to
+    each step's end, and the samples so far."""
+
+    def __init__(
+        self, spec: RunSpec, meta: dict[str, Any], model: _Model, engine: _SimbodyEngine
+    ) -> None:
+        self.spec, self.meta, self.model, self.engine = spec, meta, model, engine
+        self.records = 0
+        s = spec.scenario
+        friction, normal = engine.forces(model)
+        x_b0, v_b0 = float(s.plate_position(0.0)), float(s.plate_velocity(0.0))
+        #: x, v, x_b, v_b, friction, normal: a (6, samples) array per advance.
+        self.rec = [np.array([[spec.x0], [spec.v0], [x_b0], [v_b0], [friction], [normal]])]
+
+    def advance(self, records: int) -> None:
+        s, dt, every = self.spec.scenario, self.spec.dt, self.spec.record_every
+        model, engine = self.model, self.engine
+        n_rec = records - self.records
+        first = self.records * every
+        rec = np.empty((6, n_rec))
+        integrate, x = model.manager.integrate, model.x
+        for r in range(n_rec):
+            for i in range(first + r * every + 1, first + (r + 1) * every + 1):
+                state = integrate(i * dt)
+            t = i * dt
+            x_b, v_b = float(s.plate_position(t)), float(s.plate_velocity(t))
+            model.state = state
+            friction, normal = engine.forces(model)
+            xr, vr = x.getValue(state), x.getSpeedValue(state)
+            if model.relative:
+                xr, vr = xr + x_b, vr + v_b
+            rec[:, r] = (xr, vr, x_b, v_b, friction, normal)
+        self.records = records
+        self.rec.append(rec)
+
+    def trajectory(self) -> Trajectory:
+        spec, meta = self.spec, self.meta
+        rec = np.concatenate(self.rec, axis=1)
+        meta["plate_tracking_error_xs"] = 0.0
+        meta["normal_min"], meta["normal_max"] = float(rec[5].min()), float(rec[5].max())
+        return Trajectory(
+            scenario=spec.scenario,
+            t=np.arange(0, self.records * spec.record_every + 1, spec.record_every) * spec.dt,
+            x=rec[0],
+            v=rec[1],
+            x_b=rec[2],
+            v_b=rec[3],
+            friction=rec[4],
+            normal=rec[5],
+            meta=meta,
+        )
+
+
+def _coefficients(spec: RunSpec) -> tuple[float, float]:
+    """(static, kinetic) of a run: mu_s, mu_k for ``"native"``, one coefficient else."""
+    s = spec.scenario
+    if spec.friction == "native":
+        return s.mu_s, s.mu_k
+    return spec.mu_start, spec.mu_start
+
+
+class SimbodyHuntCrossley(_SimbodyEngine):
+    """The wiper system in Simbody: a sphere on a half-space on a prescribed slider plate,
+    HuntCrossley contact with its own static/dynamic friction."""
+
+    name = "simbody-hc"
+    _default_settings = HuntCrossleySettings()
+    capabilities = Capabilities(
+        native_static_kinetic=True,
+        friction_modes=("native", "kinetic", "static"),
+        normal_force=True,
+        stick_flag=False,
+        notes=(
+            "HuntCrossley friction is a smooth function of the slip speed (mu_s reached at "
+            "the transition velocity v_t): there is no stick, a held block creeps at the "
+            "speed where mu(v) N is the friction it needs (~v_t / 2 on average); OpenSim's "
+            "default v_t = 0.01 m/s creeps visibly, the tuned 1e-4 m/s needs integrator "
+            "accuracy 1e-7 and is slow. mu_s is granted at any speed below v_t (the classic "
+            "law at a reversal, not eq. 15). Compliant Hunt-Crossley normal contact."
+        ),
+    )
+
+    def __init__(self, tuned: HuntCrossleySettings = HC_TUNED) -> None:
+        super().__init__(tuned)
+
+    def forces(self, model: _Model) -> tuple[float, float]:
+        model.model.realizeDynamics(model.state)
+        values = model.contact.getRecordValues(model.state)
+        # Records: the plate's force and torque, then the block's (force X, Y at 6, 7).
+        return float(values.get(6)), float(values.get(7))
+
+    def _build(self, spec: RunSpec) -> _Model:
+        opensim = _opensim()
+        s, settings = spec.scenario, self._settings(spec)
+        model = opensim.Model()
+        model.setGravity(opensim.Vec3(0, -s.gravity, 0))
+        plate = opensim.Body("plate", 1.0, opensim.Vec3(0), opensim.Inertia(1, 1, 1))
+        model.addBody(plate)
+        slider = opensim.SliderJoint("slider", model.getGround(), plate)
+        model.addJoint(slider)
+        plate_x = slider.updCoordinate()
+        plate_x.setPrescribedFunction(opensim.Sine(s.amplitude, s.omega_b, 0.0, 0.0))
+        plate_x.setDefaultIsPrescribed(True)
+        block, x, y = _block_on_planar_joint(model, s)
+        # The half-space's normal is its frame's -x: turned to +y, the plate's top at y = 0.
+        floor = opensim.ContactHalfSpace(
+            opensim.Vec3(0), opensim.Vec3(0, 0, -math.pi / 2), plate, "floor"
+        )
+        ball = opensim.ContactSphere(SPHERE_RADIUS, opensim.Vec3(0), block, "ball")
+        model.addContactGeometry(floor)
+        model.addContactGeometry(ball)
+        contact = opensim.HuntCrossleyForce()
+        contact.setStiffness(HC_STIFFNESS)
+        contact.setDissipation(HC_DISSIPATION)
+        mu_s, mu_k = _coefficients(spec)
+        contact.setStaticFriction(mu_s)
+        contact.setDynamicFriction(mu_k)
+        contact.setViscousFriction(0.0)
+        if settings.transition_velocity is not None:
+            contact.setTransitionVelocity(settings.transition_velocity)
+        contact.addGeometry("floor")
+        contact.addGeometry("ball")
+        model.addForce(contact)
+        _add_load(model, block, opensim.Constant(0.0), s)
+        state = model.initSystem()
+        built = _Model(model, None, state, x, y, contact, relative=False)
+        x.setValue(state, spec.x0)
+        x.setSpeedValue(state, spec.v0)
+        bracket = (SPHERE_RADIUS / 2, SPHERE_RADIUS)
+        y.setValue(state, self._rest_height(built, self.forces, s.normal_force, bracket))
+        y.setSpeedValue(state, 0.0)
+        built.manager = _manager(model, state, settings.accuracy)
+        return built
+
+
+def _add_load(model: Any, block: Any, along_x: Any, scenario: Scenario) -> None:
+    """The load -P along y on the block, with ``along_x`` (an OpenSim `Function` of t)."""
+    opensim = _opensim()
+    load = opensim.PrescribedForce("load", block)
+    load.setForceFunctions(along_x, opensim.Constant(-scenario.load), opensim.Constant(0.0))
+    model.addForce(load)
+
+
+class SimbodyExponential(_SimbodyEngine):
+    """The wiper system in Simbody's exponential spring contact (`ExponentialContactForce`),
+    built in the plate's frame."""
+
+    name = "simbody-ecf"
+    _default_settings = ExponentialSettings()
+    capabilities = Capabilities(
+        native_static_kinetic=True,
+        friction_modes=("native", "kinetic", "static"),
+        normal_force=True,
+        stick_flag=False,
+        notes=(
+            "Static/kinetic friction through an elastic anchor: a stick is a stiff "
+            "spring-damper to a point on the plane, so the held block moves by its "
+            "force / elasticity. OpenSim accepts the contact plane only fixed in Ground: "
+            "the model is built in the plate's frame with the inertial force -m x_b'' "
+            "added. Exponential (not Hertzian) normal force."
+        ),
+    )
+
+    def __init__(self, tuned: ExponentialSettings = ECF_TUNED) -> None:
+        super().__init__(tuned)
+
+    def forces(self, model: _Model) -> tuple[float, float]:
+        model.model.realizeDynamics(model.state)
+        contact, state = model.contact, model.state
+        return float(contact.getFrictionForce(state).get(0)), float(
+            contact.getNormalForce(state).get(1)
+        )
+
+    def _build(self, spec: RunSpec) -> _Model:
+        opensim = _opensim()
+        s, settings = spec.scenario, self._settings(spec)
+        model = opensim.Model()
+        model.setGravity(opensim.Vec3(0, -s.gravity, 0))
+        block, x, y = _block_on_planar_joint(model, s)
+        # The contact plane's normal is its frame's z: turned to Ground's +y.
+        plane = opensim.Transform(
+            opensim.Rotation(-math.pi / 2, opensim.CoordinateAxis(0)), opensim.Vec3(0)
+        )
+        contact = opensim.ExponentialContactForce(plane, block, opensim.Vec3(0))
+        mu_s, mu_k = _coefficients(spec)
+        contact.setInitialMuStatic(mu_s)
+        contact.setInitialMuKinetic(mu_k)
+        for value, setter in (
+            (settings.friction_elasticity, contact.setFrictionElasticity),
+            (settings.friction_viscosity, contact.setFrictionViscosity),
+            (settings.settle_velocity, contact.setSettleVelocity),
+        ):
+            if value is not None:
+                setter(value)
+        model.addForce(contact)
+        # The plate frame's inertial force -m x_b'' and the part -k x_b of the spring's
+        # -k x that the relative coordinate x - x_b leaves out.
+        drive = opensim.Sine((s.mass * s.omega_b**2 - s.stiffness) * s.amplitude, s.omega_b, 0, 0)
+        _add_load(model, block, drive, s)
+        state = model.initSystem()
+        built = _Model(model, None, state, x, y, contact, relative=True)
+        x.setValue(state, spec.x0 - float(s.plate_position(0.0)))
+        x.setSpeedValue(state, spec.v0 - float(s.plate_velocity(0.0)))
+        y.setValue(
+            state, self._rest_height(built, self.forces, s.normal_force, _ECF_HEIGHT_BRACKET)
+        )
+        y.setSpeedValue(state, 0.0)
+        contact.resetAnchorPoint(state)
+        built.manager = _manager(model, state, settings.accuracy)
+        return built
