@@ -116,13 +116,29 @@ class ExponentialSettings:
 
 
 #: ``simbody-hc`` ``"tuned"`` profile; measured on the stick-slip case (2 periods, dt 1e-5,
-#: native), max |x - x_ref| / x_s: v_t 1e-2 / 1e-3 / 1e-4 m/s at OpenSim's accuracy 1e-5
-#: give 3.7e-2 / 8.5e-2 / 8.9e-2 (the smaller v_t, the stiffer the stick, and the default
-#: accuracy lets it ring); at accuracy 1e-7 they give 3.7e-2 / 5.8e-3 / 3.0e-4 (1.2k steps
-#: of dt a second at 1e-4 against 4.4k at the defaults); accuracy 1e-9 is no better.
-HC_TUNED = HuntCrossleySettings(transition_velocity=1e-4, accuracy=1e-7)
-#: ``simbody-ecf`` ``"tuned"`` profile (see the adapter's tests for the measurements).
-ECF_TUNED = ExponentialSettings()
+#: native), max |x - x_ref| / x_s: v_t 1e-2 / 1e-3 / 1e-4 / 1e-5 m/s at OpenSim's accuracy
+#: 1e-5 give 3.7e-2 / 8.3e-2 / 8.7e-2 / 8.7e-2 (the smaller v_t, the stiffer the stick,
+#: and the default accuracy lets it ring); at accuracy 1e-7, 3.7e-2 / 5.6e-3 / 5.4e-4 /
+#: 1.1e-2. A stick costs: the friction's slope mu_s N / v_t makes a time constant
+#: m v_t / (mu_s N) (1.1e-6 s at v_t = 1e-3) that the explicit integrator must resolve,
+#: so a held block integrates at 321 steps of dt a second at v_t = 1e-3 and 52 at 1e-4
+#: (1328 at OpenSim's 1e-2; the continuous-stick case, loaded machine), and the creep is
+#: linear in v_t (6.1e-4 / 6.1e-5 x_s). v_t = 1e-3 is kept: 10 times OpenSim's default
+#: accuracy on the stick-slip case for 6 times less than 1e-4 costs in a stick
+#: (``SimbodyHuntCrossley(HuntCrossleySettings(1e-4, 1e-7))`` is the accurate one).
+HC_TUNED = HuntCrossleySettings(transition_velocity=1e-3, accuracy=1e-7)
+#: ``simbody-ecf`` ``"tuned"`` profile; measured on the stick-slip case (2 periods, dt 1e-5,
+#: native), max |x - x_ref| / x_s: OpenSim's defaults (friction elasticity 2e4 N/m,
+#: viscosity 282.8 N s/m -- critical for 1 kg, 46 times critical for the 0.47 g block --,
+#: accuracy 1e-5) give 1.26e-2; accuracy 1e-7 alone 2.45e-2; the viscosity critical for the
+#: block, 2 sqrt(k_xy m), 1.63e-2 (1.80e-2 at 1e-7); a stiffer anchor spring with critical
+#: viscosity at accuracy 1e-7: k_xy 1e5 / 2e5 / 5e5 / 1e6 give 2.9e-3 / 1.4e-3 / 1.2e-3 /
+#: 3.8e-3 (2e5 at accuracy 1e-6 / 1e-8: 3.8e-3 / 1.6e-3). The settle velocity stays at its
+#: 0.01 m/s: 1e-3 gives 8.7e-2 and misses events, 0.1 gives 0.13. The viscosity below is
+#: 2 sqrt(5e5 N/m x 4.7e-4 kg), critical for the wiper's block.
+ECF_TUNED = ExponentialSettings(
+    friction_elasticity=5e5, friction_viscosity=30.66, settle_velocity=None, accuracy=1e-7
+)
 
 
 def _opensim() -> Any:
@@ -273,7 +289,10 @@ class _SimbodyStepper(Stepper):
         meta["normal_min"], meta["normal_max"] = float(rec[5].min()), float(rec[5].max())
         return Trajectory(
             scenario=spec.scenario,
-            t=np.arange(0, self.records * spec.record_every + 1, spec.record_every) * spec.dt,
+            t=np.arange(
+                0, self.records * spec.record_every + 1, spec.record_every, dtype=np.float64
+            )
+            * spec.dt,
             x=rec[0],
             v=rec[1],
             x_b=rec[2],
@@ -306,10 +325,12 @@ class SimbodyHuntCrossley(_SimbodyEngine):
         notes=(
             "HuntCrossley friction is a smooth function of the slip speed (mu_s reached at "
             "the transition velocity v_t): there is no stick, a held block creeps at the "
-            "speed where mu(v) N is the friction it needs (~v_t / 2 on average); OpenSim's "
-            "default v_t = 0.01 m/s creeps visibly, the tuned 1e-4 m/s needs integrator "
-            "accuracy 1e-7 and is slow. mu_s is granted at any speed below v_t (the classic "
-            "law at a reversal, not eq. 15). Compliant Hunt-Crossley normal contact."
+            "speed (below v_t) where mu(v) N is the friction it needs; OpenSim's default "
+            "v_t = 0.01 m/s creeps 6e-3 x_s in a stick and hides sticks from the event "
+            "extraction; the tuned 1e-3 m/s needs integrator accuracy 1e-7 and ~10 "
+            "integrator steps per dt in a stick. mu_s is granted at any speed below v_t "
+            "(the classic law at a reversal, not eq. 15). Compliant Hunt-Crossley normal "
+            "contact."
         ),
     )
 

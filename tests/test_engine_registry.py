@@ -278,8 +278,8 @@ def test_run_spec_is_the_validated_run(name: str) -> None:
 
 
 #: The variants that time their bare engine (`Engine.bare_steps_per_second`); Drake's
-#: cost is its integrator's, not the adapter's, and MJX's its compiled scan's, so they
-#: have none.
+#: and Simbody's cost is their error-controlled integrator's, not the adapter's, and MJX's
+#: its compiled scan's, so they have none.
 BARE_BENCHMARKS = {"mujoco-joint", "mujoco-contact", "pymunk", "pybullet", "dart", "box2d", "physx"}
 
 
@@ -324,6 +324,8 @@ def test_registry_has_the_issue_variants() -> None:
         "box2d",
         "physx",
         "mjx",
+        "simbody-hc",
+        "simbody-ecf",
     } <= set(REGISTRY)
 
 

@@ -81,10 +81,12 @@ def test_default_suite_covers_the_papers_cases() -> None:
         "resonant-locking": 1,
         "native-stick-slip": 2,  # eq. 22 holds at alpha = 3, Omega = 0.5; it stick-slips
     }
-    # every installed engine runs somewhere; drake-continuous (slow) only the short case
+    # every installed engine runs somewhere; the slow ones (drake-continuous, Simbody's
+    # error-controlled integrator) only the short case
     assert {e for sc in suite.scenarios for e in sc.engines or ()} == set(REGISTRY)
     assert by_name["native-stick-slip"].periods == 2
-    assert all("drake-continuous" not in (sc.engines or ()) for sc in suite.scenarios[:-1])
+    for slow in ("drake-continuous", "simbody-hc", "simbody-ecf"):
+        assert all(slow not in (sc.engines or ()) for sc in suite.scenarios[:-1]), slow
     wiper = by_name["wiper"].scenario
     assert (wiper.alpha, wiper.Omega, wiper.mass, wiper.load) == pytest.approx(
         (111.4, 0.007, 4.7e-4, 0.7),
