@@ -147,6 +147,23 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("mjx", "static", "tuned"): 2.04e4,
     ("mjx", "switch", "default"): 7.62e3,
     ("mjx", "switch", "tuned"): 8.95e3,
+    # `measure(["simbody-hc", "simbody-ecf", "pymunk"])` on the loaded machine (pymunk at
+    # 0.25-0.6x its figures above, ~0.45x the median). OpenSim's integrator is error-
+    # controlled inside each step of dt: a HuntCrossley stick costs more than these
+    # 2000 steps (mostly a slide) show, ~6x in the tuned profile (its stiff friction slope
+    # at v_t = 1e-3 m/s; `engines.simbody_adapter.HC_TUNED`).
+    ("simbody-hc", "native", "default"): 3.5e3,
+    ("simbody-hc", "native", "tuned"): 1.95e3,
+    ("simbody-hc", "kinetic", "default"): 3.43e3,
+    ("simbody-hc", "kinetic", "tuned"): 2.52e3,
+    ("simbody-hc", "static", "default"): 3.11e3,
+    ("simbody-hc", "static", "tuned"): 3.14e3,
+    ("simbody-ecf", "native", "default"): 2.79e3,
+    ("simbody-ecf", "native", "tuned"): 5.53e3,
+    ("simbody-ecf", "kinetic", "default"): 4.84e3,
+    ("simbody-ecf", "kinetic", "tuned"): 2.79e3,
+    ("simbody-ecf", "static", "default"): 2.82e3,
+    ("simbody-ecf", "static", "tuned"): 5.8e3,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -163,6 +180,8 @@ START_SECONDS: dict[str, float] = {
     "box2d": 0.0,
     "physx": 0.0012,
     "mjx": 0.012,
+    "simbody-hc": 0.0088,
+    "simbody-ecf": 0.027,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,
