@@ -45,6 +45,7 @@ spring's parameters, made for a person's foot on the floor); ``"tuned"`` the set
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
@@ -167,8 +168,9 @@ class _Model:
     y: Any
     #: The contact force element.
     contact: Any
-    #: The block's x is relative to the plate (the ECF's plate frame).
-    relative: bool
+    #: The plate's prescribed coordinate (HuntCrossley); None where the model is built in
+    #: the plate's frame (the ECF: the block's x is then relative to the plate).
+    plate: Any = None
 
 
 def _block_on_planar_joint(model: Any, scenario: Scenario) -> tuple[Any, Any, Any]:
@@ -218,15 +220,16 @@ class _SimbodyEngine(Engine):
 
     def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
         model = self._build(spec)
-        meta["settings"] = {k: v for k, v in asdict(self._settings(spec)).items()}
+        meta["settings"] = asdict(self._settings(spec))
         return _SimbodyStepper(spec, meta, model, self)
 
+    @abstractmethod
     def _build(self, spec: RunSpec) -> _Model:
-        raise NotImplementedError
+        """The variant's model of ``spec`` at its start, its `Manager` initialised."""
 
+    @abstractmethod
     def forces(self, model: _Model) -> tuple[float, float]:
         """Friction along x and normal force on the block [N] at the model's state."""
-        raise NotImplementedError
 
     @staticmethod
     def _rest_height(
@@ -272,12 +275,14 @@ class _SimbodyStepper(Stepper):
             for i in range(first + r * every + 1, first + (r + 1) * every + 1):
                 state = integrate(i * dt)
             t = i * dt
-            x_b, v_b = float(s.plate_position(t)), float(s.plate_velocity(t))
             model.state = state
             friction, normal = engine.forces(model)
             xr, vr = x.getValue(state), x.getSpeedValue(state)
-            if model.relative:
+            if model.plate is None:  # the plate's frame: the plate is x_b(t) itself
+                x_b, v_b = float(s.plate_position(t)), float(s.plate_velocity(t))
                 xr, vr = xr + x_b, vr + v_b
+            else:
+                x_b, v_b = model.plate.getValue(state), model.plate.getSpeedValue(state)
             rec[:, r] = (xr, vr, x_b, v_b, friction, normal)
         self.records = records
         self.rec.append(rec)
@@ -285,14 +290,14 @@ class _SimbodyStepper(Stepper):
     def trajectory(self) -> Trajectory:
         spec, meta = self.spec, self.meta
         rec = np.concatenate(self.rec, axis=1)
-        meta["plate_tracking_error_xs"] = 0.0
+        t = np.arange(0, self.records * spec.record_every + 1, spec.record_every, dtype=np.float64)
+        t *= spec.dt
+        track = np.abs(rec[2] - spec.scenario.plate_position(t))
+        meta["plate_tracking_error_xs"] = float(track.max() / spec.scenario.x_s)
         meta["normal_min"], meta["normal_max"] = float(rec[5].min()), float(rec[5].max())
         return Trajectory(
             scenario=spec.scenario,
-            t=np.arange(
-                0, self.records * spec.record_every + 1, spec.record_every, dtype=np.float64
-            )
-            * spec.dt,
+            t=t,
             x=rec[0],
             v=rec[1],
             x_b=rec[2],
@@ -377,7 +382,7 @@ class SimbodyHuntCrossley(_SimbodyEngine):
         model.addForce(contact)
         _add_load(model, block, opensim.Constant(0.0), s)
         state = model.initSystem()
-        built = _Model(model, None, state, x, y, contact, relative=False)
+        built = _Model(model, None, state, x, y, contact, plate=plate_x)
         x.setValue(state, spec.x0)
         x.setSpeedValue(state, spec.v0)
         bracket = (SPHERE_RADIUS / 2, SPHERE_RADIUS)
@@ -452,7 +457,7 @@ class SimbodyExponential(_SimbodyEngine):
         drive = opensim.Sine((s.mass * s.omega_b**2 - s.stiffness) * s.amplitude, s.omega_b, 0, 0)
         _add_load(model, block, drive, s)
         state = model.initSystem()
-        built = _Model(model, None, state, x, y, contact, relative=True)
+        built = _Model(model, None, state, x, y, contact)
         x.setValue(state, spec.x0 - float(s.plate_position(0.0)))
         x.setSpeedValue(state, spec.v0 - float(s.plate_velocity(0.0)))
         y.setValue(

@@ -215,7 +215,8 @@ def test_continuous_stick_creep(
     assert event_kinds(traj) == []
     creep = creep_xs(traj)
     assert 0.9 * measured < creep < 1.1 * measured, creep
-    assert creep_xs(traj, prescribed=True) == creep  # the plate is exact
+    # the plate is x_b(t) to rounding (2.0e-12 x_s measured here, HuntCrossley)
+    assert abs(creep_xs(traj, prescribed=True) - creep) < 1e-11
 
 
 @pytest.mark.parametrize(
@@ -292,3 +293,18 @@ def test_a_run_prints_and_writes_nothing(tmp_path: Path) -> None:
         assert done.returncode == 0, done.stderr
         assert (done.stdout, done.stderr) == ("", "")
         assert list(tmp_path.iterdir()) == []
+
+
+def test_plate_moves_on_its_prescribed_path(stick_slip: dict[tuple[str, str], Trajectory]) -> None:
+    """HuntCrossley's plate is a prescribed coordinate: its state is x_b(t), x_b'(t) to
+    rounding (measured 1.3e-12 x_s over the two periods, a few hundred ulps of A: OpenSim
+    evaluates the sine at its own clock; bar 1e-11 x_s and 1e-11 of the plate's peak
+    speed).
+    The exponential spring's model is built in the plate's frame: its plate is x_b(t)."""
+    s = STICK_SLIP
+    for (name, _), traj in stick_slip.items():
+        bar = 1e-11 if name == "simbody-hc" else 0.0
+        assert traj.meta["plate_tracking_error_xs"] <= bar
+        np.testing.assert_allclose(
+            traj.v_b, s.plate_velocity(traj.t), rtol=0, atol=bar * s.amplitude * s.omega_b
+        )
