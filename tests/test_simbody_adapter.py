@@ -206,10 +206,10 @@ def test_continuous_stick_creep(
     """Issue 14's bar is 1e-4 x_s over 20 surface periods. HuntCrossley's stick is a slide
     at the speed where mu(v) N is the friction needed (below v_t): the creep is its time
     integral over a half period of f(t), ~v_t / (2 omega_b) in size; the exponential
-    spring's stick is its anchor spring's stretch, |f| / k_xy, bounded. One period: the
-    largest creep is in the first (HuntCrossley default, measured: 6.019e-3 x_s over 1, 5
-    and 20 periods); a held HuntCrossley block integrates at only ~300 steps of dt a
-    second tuned. Asserted to 10 %."""
+    spring's stick is its anchor spring's stretch, |f| / k_xy, bounded. One period (a held
+    HuntCrossley block integrates at only ~1e3 steps of dt a second tuned): over 20
+    periods the creep measured the same, 6.081e-4, 6.019e-3 and 1.727e-4 x_s, but for the
+    exponential spring's default, 2.359e-3 (its soft anchor). Asserted to 10 %."""
     s = CONTINUOUS_STICK
     traj = engine.simulate(s, t_end=s.period_b, dt=DT, profile=profile)
     assert event_kinds(traj) == []
