@@ -67,10 +67,13 @@ __all__ = [
 #: The block's sphere radius [m] (HuntCrossley): a wiper lip's scale. With the rotation
 #: locked the radius enters only the normal stiffness.
 SPHERE_RADIUS = 5e-3
-#: HuntCrossley's stiffness [Pa-like: F = (4/3) E sqrt(R) delta^1.5 between two surfaces of
-#: this E] and dissipation c [s/m], in both profiles (OpenSim's defaults are 0: no
-#: contact; the model must choose them). 1e8 presses the sphere in by 3.5e-5 m (0.017 x_s)
-#: under N = 0.70 N; c = 1 damps the normal bounce at a slip's onset.
+#: HuntCrossley's stiffness E and dissipation c [s/m], in both profiles (OpenSim's defaults
+#: are 0: no contact; the model must choose them). OpenSim hands Simbody E^(2/3), which
+#: Simbody halves between the two surfaces, so F = (4/3) sqrt(R) (E^(2/3) / 2)^1.5
+#: delta^1.5 (1 + 1.5 c delta'): E = 1e8 presses the sphere in by 3.5e-5 m (0.017 x_s)
+#: under N = 0.70 N. Measured on the stick-slip case (tuned): the normal force stays m g + P
+#: to 1e-12 with c = 0 and 2e-14 with c = 1; c = 0 / 1 / 10 give 5.77e-3 / 5.60e-3 /
+#: 5.78e-3 x_s and E = 1e7 / 1e9 (c = 1) 5.77e-3 / 5.76e-3: neither matters much here.
 HC_STIFFNESS = 1e8
 HC_DISSIPATION = 1.0
 #: Bracket [m] of the block's height search for the normal equilibrium (`_rest_height`).
