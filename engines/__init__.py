@@ -28,6 +28,7 @@ from .mjx_adapter import MjxEngine
 from .mujoco_adapter import MujocoContact, MujocoJoint
 from .physx_adapter import PhysxEngine
 from .pymunk_adapter import PymunkEngine
+from .simbody_adapter import SimbodyExponential, SimbodyHuntCrossley
 
 #: The adapters that ship with stickslip, by variant name.
 BUILT_IN: dict[str, Engine] = {}
@@ -41,6 +42,8 @@ BUILT_IN["drake-discrete"] = DrakeDiscrete()
 BUILT_IN["box2d"] = Box2DEngine()
 BUILT_IN["physx"] = PhysxEngine()
 BUILT_IN["mjx"] = MjxEngine()
+BUILT_IN["simbody-hc"] = SimbodyHuntCrossley()
+BUILT_IN["simbody-ecf"] = SimbodyExponential()
 
 #: The entry-point group a package registers its engine adapters under.
 PLUGIN_GROUP = "stickslip.engines"
