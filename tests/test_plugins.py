@@ -70,6 +70,38 @@ def test_a_sweep_runs_the_plug_in_on_dask_workers(tmp_path: Path) -> None:
     assert plug_in["states"] == 4 and plug_in["regimes"].get("failed", 0) == 0
 
 
+SUITE = """name = "plug-in"
+description = "One short scenario."
+[defaults]
+periods = 1
+dt = [1e-5]
+frictions = ["switch"]
+profiles = ["tuned"]
+[[scenario]]
+name = "stick-slip"
+alpha = 3.0
+Omega = 0.5
+eta = 0.6666666666666666
+"""
+
+
+def test_a_suite_runs_the_plug_in_beside_the_built_in_engines(tmp_path: Path) -> None:
+    """`stickslip suite --engines` with the plug-in: its rows beside pymunk's, within the
+    built-in engines' 2e-2 x_s bar on the stick-slip case."""
+    suite = tmp_path / "suite.toml"
+    suite.write_text(SUITE)
+    out = tmp_path / "suite"
+    done = subprocess.run(
+        [str(BIN / "stickslip"), "suite", "--suite", str(suite), "--engines",
+         "example-euler,pymunk", "--workers", "1", "--out", str(out)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = pd.read_parquet(out / "results.parquet")
+    assert sorted(rows["variant"]) == ["example-euler", "pymunk"]
+    assert (rows["status"] == "ok").all() and (rows["max_abs_err_xs"] < 2e-2).all()
+
+
 BROKEN = """[stickslip.engines]
 no-such-module = stickslip_no_such_module:Engine
 not-an-engine = json:JSONDecoder

@@ -14,7 +14,7 @@ from compare.files import InputError, OutputError
 from compare.suite.report import ERROR_METRIC
 from compare.suite.run import plan, run_suite
 from compare.suite.suite_file import SuiteError, default_suite_path, load_suite, parse_suite
-from engines import REGISTRY
+from engines import BUILT_IN, REGISTRY
 from reference.maps import region
 
 #: A tiny suite: one short stick-slip scenario (region 3, 3 surface periods = 72 ms) on
@@ -83,7 +83,7 @@ def test_default_suite_covers_the_papers_cases() -> None:
     }
     # every installed engine runs somewhere; the slow ones (drake-continuous, Simbody's
     # error-controlled integrator) only the short case
-    assert {e for sc in suite.scenarios for e in sc.engines or ()} == set(REGISTRY)
+    assert {e for sc in suite.scenarios for e in sc.engines or ()} == set(BUILT_IN)
     assert by_name["native-stick-slip"].periods == 2
     for slow in ("drake-continuous", "simbody-hc", "simbody-ecf"):
         assert all(slow not in (sc.engines or ()) for sc in suite.scenarios[:-1]), slow
