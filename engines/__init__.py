@@ -12,6 +12,7 @@ from .dart_adapter import DartEngine
 from .drake_adapter import DrakeContinuous, DrakeDiscrete
 from .mjx_adapter import MjxEngine
 from .mujoco_adapter import MujocoContact, MujocoJoint
+from .newton_adapter import NewtonEngine
 from .physx_adapter import PhysxEngine
 from .pymunk_adapter import PymunkEngine
 
@@ -26,6 +27,7 @@ REGISTRY["drake-discrete"] = DrakeDiscrete()
 REGISTRY["box2d"] = Box2DEngine()
 REGISTRY["physx"] = PhysxEngine()
 REGISTRY["mjx"] = MjxEngine()
+REGISTRY["newton"] = NewtonEngine()
 
 
 def get(name: str) -> Engine:
