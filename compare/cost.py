@@ -147,6 +147,13 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("mjx", "static", "tuned"): 2.04e4,
     ("mjx", "switch", "default"): 7.62e3,
     ("mjx", "switch", "tuned"): 8.95e3,
+    # NEWTON_PLACEHOLDER
+    ("newton", "kinetic", "default"): 661,
+    ("newton", "kinetic", "tuned"): 608,
+    ("newton", "static", "default"): 615,
+    ("newton", "static", "tuned"): 335,
+    ("newton", "switch", "default"): 1.15e3,
+    ("newton", "switch", "tuned"): 1.21e3,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -163,6 +170,7 @@ START_SECONDS: dict[str, float] = {
     "box2d": 0.0,
     "physx": 0.0012,
     "mjx": 0.012,
+    "newton": 0.24,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,

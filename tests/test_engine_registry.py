@@ -280,7 +280,16 @@ def test_run_spec_is_the_validated_run(name: str) -> None:
 #: The variants that time their bare engine (`Engine.bare_steps_per_second`); Drake's
 #: cost is its integrator's, not the adapter's, and MJX's its compiled scan's, so they
 #: have none.
-BARE_BENCHMARKS = {"mujoco-joint", "mujoco-contact", "pymunk", "pybullet", "dart", "box2d", "physx"}
+BARE_BENCHMARKS = {
+    "mujoco-joint",
+    "mujoco-contact",
+    "pymunk",
+    "pybullet",
+    "dart",
+    "box2d",
+    "physx",
+    "newton",
+}
 
 
 @pytest.mark.parametrize("name", list(REGISTRY))
