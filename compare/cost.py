@@ -147,13 +147,17 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("mjx", "static", "tuned"): 2.04e4,
     ("mjx", "switch", "default"): 7.62e3,
     ("mjx", "switch", "tuned"): 8.95e3,
-    # NEWTON_PLACEHOLDER
-    ("newton", "kinetic", "default"): 661,
+    # Medians of three `measure(["newton"])` (each itself a median of 3) on the loaded
+    # machine, with `measure(["pymunk"])` between them at 0.7-1x pymunk's figures above;
+    # the three spread by 2-4x (load from other sessions). The mode costs nothing of its
+    # own: a step is a dozen Warp kernel launches whatever the coefficient. Not counted:
+    # loading the compiled kernels, ~4.6 s in each new process (30 s on an empty cache).
+    ("newton", "kinetic", "default"): 885,
     ("newton", "kinetic", "tuned"): 608,
     ("newton", "static", "default"): 615,
-    ("newton", "static", "tuned"): 335,
-    ("newton", "switch", "default"): 1.15e3,
-    ("newton", "switch", "tuned"): 1.21e3,
+    ("newton", "static", "tuned"): 474,
+    ("newton", "switch", "default"): 586,
+    ("newton", "switch", "tuned"): 787,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -170,7 +174,7 @@ START_SECONDS: dict[str, float] = {
     "box2d": 0.0,
     "physx": 0.0012,
     "mjx": 0.012,
-    "newton": 0.24,
+    "newton": 0.18,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,

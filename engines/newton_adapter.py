@@ -13,7 +13,13 @@ The model, in SI units (x along the plate, z up, plate top at z = 0), built in a
   v_plate dt to the friction constraint's slip, SemiImplicit's penalty friction acts on the
   relative velocity. So the plate drags the block through friction; written as a pose
   alone (``plate_drive="pose"``, kept to measure against) it is teleported, and the block is
-  not dragged at all (see the adapter's tests);
+  not dragged at all (see the adapter's tests): the contact is found anew each step, so
+  the friction sees a plate at rest. (Read in Newton 1.8.0's source:
+  ``newton/_src/solvers/solver.py``, ``integrate_bodies``: "Kinematic bodies are
+  user-prescribed and pass through unchanged"; ``newton/_src/solvers/xpbd/kernels.py``,
+  the rigid contact kernel: "Add only prescribed kinematic surface motion here". Newton's
+  conveyor example writes a kinematic body's joint coordinates and runs ``eval_fk``; for a
+  root body on its free joint that writes the same ``body_q`` and ``body_qd``.)
 - the block is a free sphere of mass m with zero inertia, which Newton stores as a zero
   inverse inertia: no friction torque can turn it (the rotations are locked, the paper's
   block has the degree of freedom x plus the normal one). Newton's inertia validation
@@ -250,7 +256,7 @@ class NewtonEngine(Engine):
             "coefficient per shape ('switch' emulates the paper's law). The kinematic plate "
             "drags the block only through the velocity written with its pose each step. "
             "Friction is read from the block's momentum balance; no normal force, no stick "
-            "flag. ~1e3 steps/s: slow, left out of compare unless named."
+            "flag. ~500-1000 steps/s: slow, left out of compare unless named."
         ),
     )
 
