@@ -333,6 +333,7 @@ def test_registry_has_the_issue_variants() -> None:
         "box2d",
         "physx",
         "mjx",
+        "newton",
     } <= set(REGISTRY)
 
 
