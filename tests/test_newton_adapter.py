@@ -162,11 +162,12 @@ def test_plate_drags_the_block_and_a_teleported_one_does_not(
 @pytest.mark.parametrize(("profile", "measured"), [("tuned", 1.43e-6), ("default", 2.93e-4)])
 def test_continuous_stick_creep(profile: str, measured: float) -> None:
     """Issue 14's bar, 1e-4 x_s over 20 surface periods: measured (tuned, a 20-period run)
-    5.2e-6 x_s, and 1.43e-6 x_s over the 2 periods run here (the float32 rounding of a
-    position of ~2 mm is 1e-7 x_s a step, so it creeps a little with time). The default
-    profile settles 2.9e-4 x_s off the plate in the first steps and holds there (the same
-    2.93e-4 over 2 and 20 periods): it misses the bar. Bands: a factor 1.5 of the 2-period
-    measurements (the tuned figure is a sum of float32 roundings)."""
+    5.2e-6 x_s, and 1.43e-6 x_s over the 2 periods run here: 3.6 times as much in 10 times
+    as long, as a random walk of float32 roundings would (a position of ~2 mm is rounded to
+    1.1e-7 x_s). The default profile slips 2.9e-4 x_s off the plate within the first half
+    period (1.5e-4 at 3 ms, 2.93e-4 at 6 ms) and no further (2.93e-4 over 2 and over 20
+    periods): it misses the bar. Bands: a factor 1.5 of the 2-period measurements (the tuned
+    figure is a sum of roundings)."""
     s = CONTINUOUS_STICK
     traj = ENGINE.simulate(s, t_end=2 * s.period_b, dt=DT, profile=profile)
     creep = creep_xs(traj)
