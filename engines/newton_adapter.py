@@ -8,7 +8,7 @@ The model, in SI units (x along the plate, z up, plate top at z = 0), built in a
   (XPBD's ``copy_kinematic_body_state``, SemiImplicit's integrator passes it on), and the
   user writes both. Before every step the plate gets the secant velocity
   (x_b(t + dt) - x_b(t)) / dt in ``body_qd`` (linear part first), and after it the pose
-  x_b(t + dt) in ``body_q`` (float32: measured max |x_plate - x_b| below 1e-6 x_s). The
+  x_b(t + dt) in ``body_q`` (float32: measured max |x_plate - x_b| = 1.1e-7 x_s). The
   contact solvers see that velocity: XPBD adds the kinematic body's surface motion
   v_plate dt to the friction constraint's slip, SemiImplicit's penalty friction acts on the
   relative velocity. So the plate drags the block through friction; written as a pose
@@ -45,9 +45,12 @@ creeps. Profiles: ``"default"`` is the solver's defaults; ``"tuned"`` the settin
 `TUNED_SETTINGS` (each measured there).
 
 Warp compiles each kernel module on first use and caches the binaries (by default in
-``~/.cache/warp/<version>``, ``wp.config.kernel_cache_dir``; ~1 min for a first run on an
-empty cache, well under a second after). Warp's log output (its start banner, the module
-loads) is silenced while a run builds and steps, and the log level restored after.
+``~/.cache/warp/<version>``, ``WARP_CACHE_PATH`` or ``wp.config.kernel_cache_dir``
+elsewhere). Measured: a first run on an empty cache takes 30 s, a first run in a fresh
+process with the cache filled 4.6 s (loading the modules), a run after that ~0.2 s to
+build. Warp's log output (its start banner, the module loads) is silenced while a run
+builds and steps, the log level restored after; its native CUDA-driver warning once, at
+Warp's start (`_start_warp`).
 """
 
 from __future__ import annotations
@@ -167,6 +170,7 @@ def _start_warp() -> None:
 
 
 def _solver(model: Any, solver: str, profile: str) -> Any:
+    """A fresh solver ``solver`` on ``model``: its defaults, or `TUNED_SETTINGS`."""
     import newton
 
     settings: dict[str, Any] = dict(TUNED_SETTINGS[solver]) if profile == "tuned" else {}
