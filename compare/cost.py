@@ -147,6 +147,23 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("mjx", "static", "tuned"): 2.04e4,
     ("mjx", "switch", "default"): 7.62e3,
     ("mjx", "switch", "tuned"): 8.95e3,
+    # `measure(["simbody-hc", "simbody-ecf", "pymunk"])` on the loaded machine (pymunk at
+    # 0.25-0.6x its figures above, ~0.45x the median). OpenSim's integrator is error-
+    # controlled inside each step of dt: a HuntCrossley stick costs more than these
+    # 2000 steps (mostly a slide) show, ~6x in the tuned profile (its stiff friction slope
+    # at v_t = 1e-3 m/s; `engines.simbody_adapter.HC_TUNED`).
+    ("simbody-hc", "native", "default"): 3.5e3,
+    ("simbody-hc", "native", "tuned"): 1.95e3,
+    ("simbody-hc", "kinetic", "default"): 3.43e3,
+    ("simbody-hc", "kinetic", "tuned"): 2.52e3,
+    ("simbody-hc", "static", "default"): 3.11e3,
+    ("simbody-hc", "static", "tuned"): 3.14e3,
+    ("simbody-ecf", "native", "default"): 2.79e3,
+    ("simbody-ecf", "native", "tuned"): 5.53e3,
+    ("simbody-ecf", "kinetic", "default"): 4.84e3,
+    ("simbody-ecf", "kinetic", "tuned"): 2.79e3,
+    ("simbody-ecf", "static", "default"): 2.82e3,
+    ("simbody-ecf", "static", "tuned"): 5.8e3,
     # Medians of three `measure(["newton"])` (each itself a median of 3) on the loaded
     # machine, with `measure(["pymunk"])` between them at 0.7-1x pymunk's figures above;
     # the three spread by 2-4x (load from other sessions). The mode costs nothing of its
@@ -174,6 +191,8 @@ START_SECONDS: dict[str, float] = {
     "box2d": 0.0,
     "physx": 0.0012,
     "mjx": 0.012,
+    "simbody-hc": 0.0088,
+    "simbody-ecf": 0.027,
     "newton": 0.18,
 }
 
@@ -213,23 +232,25 @@ REFERENCE_CELL_SECONDS = 4.7e-4
 LIMIT_SECONDS = 24 * 3600.0
 
 
-def run_seconds(run: EngineRun, t_end: float) -> float:
-    """Estimated wall seconds of one engine run from t = 0 to ``t_end`` [s].
+#: What a run of a configuration never measured here (an engine plug-in's) is counted at:
+#: below the fixed-step rates of the tables above (the slowest, 7.6e3, MJX's switch) but
+#: those of the GPU engines run on the CPU, so that its estimate errs long.
+UNMEASURED_STEPS_PER_SECOND = 1e3
 
-    Raises
-    ------
-    KeyError
-        For a variant, mode or profile that was never measured (rerun `measure`).
-    """
+
+def run_seconds(run: EngineRun, t_end: float) -> float:
+    """Estimated wall seconds of one engine run from t = 0 to ``t_end`` [s]; a
+    configuration never measured (`measure`) at `UNMEASURED_STEPS_PER_SECOND`."""
     return float(_run_seconds(run, np.asarray(t_end, dtype=float)))
 
 
 def _run_seconds(run: EngineRun, t_end: NDArray[np.float64]) -> NDArray[np.float64]:
     """`run_seconds` of ``run`` for each of the horizons ``t_end``."""
-    start, key = START_SECONDS[run.variant], (run.variant, run.friction, run.profile)
+    start, key = START_SECONDS.get(run.variant, 0.0), (run.variant, run.friction, run.profile)
     if run.variant in ADAPTIVE:
         return start + t_end * SECONDS_PER_SIMULATED_SECOND[key]
-    return start + np.ceil(t_end / run.dt - 1e-9) / STEPS_PER_SECOND[key]
+    rate = STEPS_PER_SECOND.get(key, UNMEASURED_STEPS_PER_SECOND)
+    return start + np.ceil(t_end / run.dt - 1e-9) / rate
 
 
 def estimate_seconds(runs: Iterable[tuple[EngineRun, float]], *, workers: int = 1) -> float:

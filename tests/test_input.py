@@ -32,7 +32,7 @@ from compare.suite.suite_file import (
     parse_suite,
 )
 from compare.suite.thresholds import check_plan, load_thresholds, violations
-from engines import PROFILES, REGISTRY
+from engines import BUILT_IN, PROFILES, REGISTRY
 from reference import Scenario
 
 #: The default suite's stick-slip case (alpha = 3, Omega = 0.4, eta = 2/3 on the wiper
@@ -285,7 +285,8 @@ def test_sweep_force_replaces_the_earlier_sweep_and_says_its_cost(tmp_path: Path
 
 
 def test_every_engine_run_configuration_has_a_measured_cost() -> None:
-    for variant, engine in REGISTRY.items():
+    """Every built-in one (a plug-in's is counted at UNMEASURED_STEPS_PER_SECOND)."""
+    for variant, engine in BUILT_IN.items():
         assert variant in START_SECONDS, variant
         table = SECONDS_PER_SIMULATED_SECOND if variant in ADAPTIVE else STEPS_PER_SECOND
         for friction in engine.capabilities.friction_modes:
@@ -350,14 +351,14 @@ EXAMPLE = Path(str(resources.files("compare.suite") / "thresholds.example.toml")
 
 def test_thresholds_example_holds_on_a_real_suite_run(tmp_path: Path) -> None:
     """The shipped example on the default suite's accuracy case and its continuous stick,
-    run by pymunk (the fastest engine) at every step of the suite: no bound is broken,
-    and every check but drake-continuous's selects rows."""
+    run by pymunk (the fastest engine) and box2d (the fastest float32 one) at every step
+    of the suite: no bound is broken, and every check but drake-continuous's selects rows."""
     assert EXAMPLE.is_file()  # package data: compare/suite/*.toml
     checks = load_thresholds(EXAMPLE)
     default = load_suite(default_suite_path())
     picked = tuple(s for s in default.scenarios if s.name in ("native-stick-slip", "stick"))
     suite = Suite("example", "", picked, default.source)
-    results = run_suite(suite, tmp_path, engines=["pymunk"]).results
+    results = run_suite(suite, tmp_path, engines=["pymunk", "box2d"]).results
     assert violations(checks, results) == []
     for check in checks:
         rows = results

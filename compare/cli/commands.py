@@ -325,8 +325,9 @@ def _wiper(key: str, unit: str = "") -> str:
 #: How `solve` names the step its recording is sampled at (it has no ``--dt``).
 SAMPLING_STEP = f"the recording's sampling step dt ({DEFAULTS['dt'][0]:g} s)"
 #: The engine variants `compare` leaves out unless named, with why: each costs far more
-#: than the others on one scenario (`compare.cost` prices drake-continuous's and newton's
-#: runs; mjx's JAX compilation, not in the estimate, is timed in `engines.mjx_adapter`).
+#: than the others on one scenario (`compare.cost` prices drake-continuous's, Simbody's and
+#: newton's runs; mjx's JAX compilation, not in the estimate, is timed in
+#: `engines.mjx_adapter`).
 LEFT_OUT_OF_COMPARE = {
     "drake-continuous": (
         f"~{SECONDS_PER_SIMULATED_SECOND['drake-continuous', 'native', 'tuned']:.0f} s of "
@@ -337,6 +338,13 @@ LEFT_OUT_OF_COMPARE = {
         f"~{STEPS_PER_SECOND['newton', 'switch', 'tuned']:.0f} steps/s, tuned: a dozen Warp "
         "kernel launches a step"
     ),
+    **{
+        name: (
+            f"~{STEPS_PER_SECOND[name, 'native', 'tuned']:.2g} steps/s, tuned: OpenSim's "
+            "error-controlled integrator"
+        )
+        for name in ("simbody-hc", "simbody-ecf")
+    },
 }
 
 SuiteOpt = Annotated[
@@ -777,6 +785,14 @@ def sweep_command(
             f"{FIRST_LOOKS}, then every {CHUNK_PERIODS}).",
         ),
     ] = False,
+    scaled_axes: Annotated[
+        bool,
+        typer.Option(
+            "--scaled-axes",
+            help="Draw the figures against 1/Omega and alpha/eta, where never-sticking "
+            "motions do not depend on eta (default: against Omega and alpha).",
+        ),
+    ] = False,
     force: ForceOpt = False,
     no_limit: NoLimitOpt = False,
 ) -> None:
@@ -810,7 +826,7 @@ def sweep_command(
                              progress=bar, note=_note)  # fmt: skip
         finally:
             bar.stop()
-        written = write_outputs(sweep, rows, out)
+        written = write_outputs(sweep, rows, out, scaled=scaled_axes)
     except InputError as exc:
         _fail_input(exc)
     except (KeyboardInterrupt, ClusterInterrupted) as exc:
