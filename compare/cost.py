@@ -164,6 +164,17 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("simbody-ecf", "kinetic", "tuned"): 2.79e3,
     ("simbody-ecf", "static", "default"): 2.82e3,
     ("simbody-ecf", "static", "tuned"): 5.8e3,
+    # Medians of three `measure(["newton"])` (each itself a median of 3) on the loaded
+    # machine, with `measure(["pymunk"])` between them at 0.7-1x pymunk's figures above;
+    # the three spread by 2-4x (load from other sessions). The mode costs nothing of its
+    # own: a step is a dozen Warp kernel launches whatever the coefficient. Not counted:
+    # loading the compiled kernels, ~4.6 s in each new process (30 s on an empty cache).
+    ("newton", "kinetic", "default"): 885,
+    ("newton", "kinetic", "tuned"): 608,
+    ("newton", "static", "default"): 615,
+    ("newton", "static", "tuned"): 474,
+    ("newton", "switch", "default"): 586,
+    ("newton", "switch", "tuned"): 787,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -182,6 +193,7 @@ START_SECONDS: dict[str, float] = {
     "mjx": 0.012,
     "simbody-hc": 0.0088,
     "simbody-ecf": 0.027,
+    "newton": 0.18,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,

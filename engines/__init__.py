@@ -26,6 +26,7 @@ from .dart_adapter import DartEngine
 from .drake_adapter import DrakeContinuous, DrakeDiscrete
 from .mjx_adapter import MjxEngine
 from .mujoco_adapter import MujocoContact, MujocoJoint
+from .newton_adapter import NewtonEngine
 from .physx_adapter import PhysxEngine
 from .pymunk_adapter import PymunkEngine
 from .simbody_adapter import SimbodyExponential, SimbodyHuntCrossley
@@ -44,6 +45,7 @@ BUILT_IN["physx"] = PhysxEngine()
 BUILT_IN["mjx"] = MjxEngine()
 BUILT_IN["simbody-hc"] = SimbodyHuntCrossley()
 BUILT_IN["simbody-ecf"] = SimbodyExponential()
+BUILT_IN["newton"] = NewtonEngine()
 
 #: The entry-point group a package registers its engine adapters under.
 PLUGIN_GROUP = "stickslip.engines"

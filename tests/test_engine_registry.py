@@ -280,7 +280,16 @@ def test_run_spec_is_the_validated_run(name: str) -> None:
 #: The variants that time their bare engine (`Engine.bare_steps_per_second`); Drake's
 #: and Simbody's cost is their error-controlled integrator's, not the adapter's, and MJX's
 #: its compiled scan's, so they have none.
-BARE_BENCHMARKS = {"mujoco-joint", "mujoco-contact", "pymunk", "pybullet", "dart", "box2d", "physx"}
+BARE_BENCHMARKS = {
+    "mujoco-joint",
+    "mujoco-contact",
+    "pymunk",
+    "pybullet",
+    "dart",
+    "box2d",
+    "physx",
+    "newton",
+}
 
 
 @pytest.mark.parametrize("name", list(REGISTRY))
@@ -326,6 +335,7 @@ def test_registry_has_the_issue_variants() -> None:
         "mjx",
         "simbody-hc",
         "simbody-ecf",
+        "newton",
     } <= set(REGISTRY)
 
 
