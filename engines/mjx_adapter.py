@@ -46,7 +46,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
-import math
 import re
 from collections.abc import Callable
 from typing import Any
@@ -56,7 +55,7 @@ import numpy as np
 from reference import Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
-from .mujoco_adapter import SATURATION_TOL, MujocoJoint, _need_seen
+from .mujoco_adapter import SATURATION_TOL, MujocoJoint, observed_switch, servo_without_pid
 
 __all__ = ["CHUNK", "PRECISIONS", "MjxEngine", "mjx_xml"]
 
@@ -86,8 +85,8 @@ def _mjx() -> Any:
 
 def mjx_xml(spec: RunSpec) -> str:
     """`MujocoJoint`'s MJCF of ``spec`` with the two changes MJX needs (module docstring):
-    the ``pid`` plate actuator as position + velocity + motor actuators with its gains,
-    and no NoSlip sweep.
+    the ``pid`` plate actuator as position + velocity + motor actuators with its gains
+    (`servo_without_pid`), and no NoSlip sweep.
 
     Raises
     ------
@@ -95,22 +94,8 @@ def mjx_xml(spec: RunSpec) -> str:
         When mujoco-joint's model has no single ``pid`` actuator with kp and kv to convert
         (its MJCF changed).
     """
-    xml = _JOINT.xml(spec.scenario, spec.dt, spec.profile, spec.mu_start)
-    pids = re.findall(r"<pid\b[^>]*/>", xml)
-    if len(pids) != 1:
-        raise ValueError(
-            f"expected one <pid .../> plate actuator in mujoco-joint's MJCF, got {pids}"
-        )
-    gains = dict(re.findall(r'\b(kp|kv|joint)="([^"]*)"', pids[0]))
-    if set(gains) != {"kp", "kv", "joint"}:
-        raise ValueError(f"the plate's pid actuator lacks joint, kp or kv: {pids[0]}")
-    joint = gains["joint"]
-    servo = (
-        f'<position joint="{joint}" kp="{gains["kp"]}"/>'
-        f'<velocity joint="{joint}" kv="{gains["kv"]}"/>'
-        f'<motor joint="{joint}"/>'
-    )
-    return re.sub(r'\s*noslip_iterations="\d+"', "", xml.replace(pids[0], servo))
+    xml = servo_without_pid(_JOINT.xml(spec.scenario, spec.dt, spec.profile, spec.mu_start))
+    return re.sub(r'\s*noslip_iterations="\d+"', "", xml)
 
 
 def _precision(precision: str) -> contextlib.AbstractContextManager[Any]:
@@ -197,31 +182,6 @@ def _host_decide(key: Any, stuck: Any, friction: Any, x_end: Any, plate_accel: A
     return _DECIDERS[int(key)](stuck, friction, x_end, plate_accel)
 
 
-def _decide(spec: RunSpec) -> Callable[[Any, Any, Any, Any], Any]:
-    """The host side of the switch: `PaperLawSwitch`'s decisions on what a step showed.
-
-    ``decide(stuck, friction, x_end, plate_accel) -> [stuck_next, redo]``: a stuck block
-    whose step saturated its friction at mu_s N slips (``redo``: take the step again with
-    mu_k N); a sliding block the step stopped (friction off the mu_k N bound, `_need_seen`)
-    sticks if holding it from there, m x_b'' + k x (eq. 15), needs at most F_k.
-    A pure function of its arguments (the law's bounds are constants of the run).
-    """
-    s = spec.scenario
-    law = PaperLawSwitch(spec)
-    m, k = s.mass, s.stiffness
-
-    def decide(stuck: Any, friction: Any, x_end: Any, plate_accel: Any) -> Any:
-        f = float(friction)
-        if bool(stuck):
-            slips = law.slips(_need_seen(f, s.F_s))
-            return np.array([not slips, slips])
-        need = _need_seen(f, s.F_k)
-        hold = m * float(plate_accel) + k * float(x_end)
-        return np.array([math.isfinite(need) and law.sticks(need, hold), False])
-
-    return decide
-
-
 class MjxEngine(Engine):
     """The ``mujoco-joint`` model in MJX (JAX on the CPU): joint dry friction.
 
@@ -289,7 +249,7 @@ class _MjxStepper(Stepper):
             self.key = next(k for k in range(len(_DECIDERS) + 1) if k not in _DECIDERS)
             self.jkey = jnp.asarray(self.key)
         self.scan = _scan("switch" if spec.friction == "switch" else "constant")
-        _DECIDERS[self.key] = _decide(spec)
+        _DECIDERS[self.key] = observed_switch(spec)
         self.outs: list[np.ndarray] = []  # per chunk: the 5 outputs of each step taken
         self.flags: list[np.ndarray] = []  # per chunk: the stick state after each step
         self.steps = 0  # steps of the samples asked for (those taken may run ahead)

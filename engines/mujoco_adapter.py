@@ -26,6 +26,7 @@ the samples after the warning are not the system's (at alpha = 1e12 such a run l
 from __future__ import annotations
 
 import math
+import re
 from abc import abstractmethod
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -39,7 +40,14 @@ from reference import Scenario, Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 
-__all__ = ["SLIP_CHECKS", "UNSTABLE_WARNINGS", "MujocoContact", "MujocoJoint"]
+__all__ = [
+    "SLIP_CHECKS",
+    "UNSTABLE_WARNINGS",
+    "MujocoContact",
+    "MujocoJoint",
+    "observed_switch",
+    "servo_without_pid",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -402,6 +410,63 @@ def _need_seen(friction: float, bound: float) -> float:
     if abs(friction) < bound * (1 - SATURATION_TOL):
         return friction
     return math.copysign(math.inf, friction)
+
+
+def observed_switch(spec: RunSpec) -> Callable[[Any, Any, Any, Any], NDArray[np.bool_]]:
+    """`PaperLawSwitch`'s decisions on what a step of ``mujoco-joint``'s model showed: the
+    switch of the engines that step that model outside C MuJoCo (MJX, MuJoCo Warp).
+
+    ``decide(stuck, friction, x_end, plate_accel) -> [stuck_next, redo]``: a stuck block
+    whose step saturated its friction at mu_s N slips (``redo``: take the step again with
+    mu_k N); a sliding block the step stopped (friction off the mu_k N bound, `_need_seen`)
+    sticks if holding it from there, m x_b'' + k x (eq. 15), needs at most F_k. The
+    arguments: the stick state the step was taken in, the frictionloss force it applied,
+    the block's absolute position and the plate's acceleration at its end. A pure function
+    of its arguments (the law's bounds are constants of the run).
+    """
+    s = spec.scenario
+    law = PaperLawSwitch(spec)
+    m, k = s.mass, s.stiffness
+
+    def decide(stuck: Any, friction: Any, x_end: Any, plate_accel: Any) -> NDArray[np.bool_]:
+        f = float(friction)
+        if bool(stuck):
+            slips = law.slips(_need_seen(f, s.F_s))
+            return np.array([not slips, slips])
+        need = _need_seen(f, s.F_k)
+        hold = m * float(plate_accel) + k * float(x_end)
+        return np.array([math.isfinite(need) and law.sticks(need, hold), False])
+
+    return decide
+
+
+def servo_without_pid(xml: str) -> str:
+    """``mujoco-joint``'s MJCF with its ``pid`` plate actuator (inputs position, velocity,
+    feedforward) as the three actuators it sums: ``position`` (kp), ``velocity`` (kv) and
+    ``motor`` (the feedforward), fed the same three control columns -- for the engines
+    without a pid gain (MJX's and MuJoCo Warp's ``put_model`` raise NotImplementedError).
+    C MuJoCo gives the same trajectory on both (2.1e-14 x_s, ``tests/test_mjx_adapter.py``).
+
+    Raises
+    ------
+    ValueError
+        When ``xml`` has no single ``pid`` actuator with joint, kp and kv to convert.
+    """
+    pids = re.findall(r"<pid\b[^>]*/>", xml)
+    if len(pids) != 1:
+        raise ValueError(
+            f"expected one <pid .../> plate actuator in mujoco-joint's MJCF, got {pids}"
+        )
+    gains = dict(re.findall(r'\b(kp|kv|joint)="([^"]*)"', pids[0]))
+    if set(gains) != {"kp", "kv", "joint"}:
+        raise ValueError(f"the plate's pid actuator lacks joint, kp or kv: {pids[0]}")
+    joint = gains["joint"]
+    servo = (
+        f'<position joint="{joint}" kp="{gains["kp"]}"/>'
+        f'<velocity joint="{joint}" kv="{gains["kv"]}"/>'
+        f'<motor joint="{joint}"/>'
+    )
+    return xml.replace(pids[0], servo)
 
 
 def _plate_xml(scenario: Scenario, dt: float) -> tuple[str, str]:
