@@ -10,6 +10,7 @@ from .box2d_adapter import Box2DEngine
 from .bullet_adapter import BulletEngine
 from .dart_adapter import DartEngine
 from .drake_adapter import DrakeContinuous, DrakeDiscrete
+from .mjwarp_adapter import MujocoWarp
 from .mjx_adapter import MjxEngine
 from .mujoco_adapter import MujocoContact, MujocoJoint
 from .physx_adapter import PhysxEngine
@@ -26,6 +27,7 @@ REGISTRY["drake-discrete"] = DrakeDiscrete()
 REGISTRY["box2d"] = Box2DEngine()
 REGISTRY["physx"] = PhysxEngine()
 REGISTRY["mjx"] = MjxEngine()
+REGISTRY["mujoco-warp"] = MujocoWarp()
 
 
 def get(name: str) -> Engine:

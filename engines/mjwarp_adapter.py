@@ -1,0 +1,303 @@
+"""MuJoCo Warp (mujoco-warp 4.0 on Warp's CPU device) adapter: the ``mujoco-joint`` model
+stepped by MuJoCo Warp's kernels.
+
+The model is `MujocoJoint`'s (``engines.mujoco_adapter``: the same MJCF, servo gains,
+setpoints and initial state, so the variants differ only in the engine that steps them):
+a heavy plate on a slide joint servoed onto x_b = A sin(omega_b t), the block a child body
+on a slide joint relative to the plate whose ``frictionloss`` is the dry friction bound
+mu N, the spring a fixed tendon on the block's absolute position. One change MuJoCo Warp
+needs, MJX's too: it has no ``pid`` gain (``put_model`` raises NotImplementedError), so the
+plate's ``pid`` actuator becomes the position, velocity and motor actuators it sums
+(`servo_without_pid`).
+
+Profiles: ``tuned`` is mujoco-joint's (Euler, frictionloss ``solref`` 2 dt and ``solimp``
+0.99, one NoSlip sweep), measured here in MuJoCo Warp too. Unlike MJX, MuJoCo Warp has a
+NoSlip solver, so the sweep stays: in continuous stick (one surface period of alpha 1.2,
+Omega 0.8, ``static``, dt = 1e-5) the block creeps 8.6e-10 x_s with it (float32 rounding;
+C MuJoCo: 2e-18) and 7.04e-5 x_s without it (C MuJoCo without it: the same 7.04e-5, MJX's
+figure). ``default`` is MuJoCo's defaults, far too soft for a 0.47 g block (see the tests).
+
+Stepping: one `mujoco_warp.step` per step in a Python loop inside
+``warp.ScopedDevice("cpu")`` (CUDA graph capture, MuJoCo Warp's fast path, is CUDA only),
+the control row written before it and the state read back after it. A step is ~120
+kernel launches, each costing Python's launch overhead, so a run goes at ~200 steps/s
+whatever the model's size; the same launches step many worlds at once (``nworld``), which
+`MujocoWarp.world_steps_per_second` measures. The first run in a process loads the
+compiled kernels; the first run on a machine compiles them (~30-45 s), into Warp's kernel
+cache (``$WARP_CACHE_PATH``, else the user cache directory, ``~/.cache/warp/<version>`` on
+Linux), which every later process reuses.
+
+Friction is the frictionloss constraint force on the block's joint (``qfrc_constraint``),
+the friction the step applied; sample k is the state after k steps with the friction of
+step k, and the first sample repeats the first step's.
+
+Friction modes: ``"kinetic"`` and ``"static"`` keep ``dof_frictionloss``. ``"switch"``
+emulates the paper's law (eqs. 1, 15) the way ``mujoco-joint`` does, by the decisions of
+`observed_switch` (MJX's too) on what each step showed: a stuck block whose friction
+saturated at mu_s N slips, and the step is taken again with mu_k N from the state saved
+before it; a sliding block the step stopped is granted the stick where the force to hold
+it, m x_b'' + k x, is within F_k, else it slides on reversed.
+
+Precision: MuJoCo Warp computes in float32 (its only precision).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import os
+import sys
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from reference import Scenario, Trajectory
+
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
+from .mujoco_adapter import MujocoJoint, observed_switch, servo_without_pid
+
+__all__ = ["MujocoWarp", "warp_xml"]
+
+#: The model MuJoCo Warp steps is mujoco-joint's.
+_JOINT = MujocoJoint()
+
+
+def warp_xml(spec: RunSpec) -> str:
+    """`MujocoJoint`'s MJCF of ``spec`` with the pid plate actuator as position + velocity
+    + motor actuators (`servo_without_pid`), the one change MuJoCo Warp needs.
+
+    Raises
+    ------
+    ValueError
+        When mujoco-joint's model has no single ``pid`` actuator to convert.
+    """
+    return servo_without_pid(_JOINT.xml(spec.scenario, spec.dt, spec.profile, spec.mu_start))
+
+
+@functools.cache
+def _warp() -> tuple[Any, Any]:
+    """`warp` and `mujoco_warp`, Warp initialised without its greeting (printed to stdout
+    at Warp's log level INFO) and without the native "CUDA driver not found" warning it
+    writes to file descriptor 2 on a machine without a GPU: either would land in a CLI's
+    output."""
+    import warp as wp
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as null, _quiet(wp):
+            os.dup2(null.fileno(), 2)
+            wp.init()
+            import mujoco_warp
+
+            ctypes.CDLL(None).fflush(None)
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    return wp, mujoco_warp
+
+
+@contextlib.contextmanager
+def _quiet(wp: Any) -> Iterator[None]:
+    """Warp's log level at WARNING for the block, as it was afterwards: Warp prints a line
+    for every module it compiles or loads at level INFO (its default), on a run's first
+    steps."""
+    level = wp.config.log_level
+    wp.config.log_level = wp.LOG_WARNING
+    try:
+        yield
+    finally:
+        wp.config.log_level = level
+
+
+class _World:
+    """The MuJoCo Warp model and data of a run on the CPU device, ``nworld`` copies of the
+    run's start, and the host views a stepping loop writes and reads."""
+
+    def __init__(self, spec: RunSpec, nworld: int = 1) -> None:
+        import mujoco
+
+        wp, mjw = _warp()
+        self.wp, self.mjw = wp, mjw
+        mjm = mujoco.MjModel.from_xml_string(warp_xml(spec))
+        mjd = mujoco.MjData(mjm)
+        qpos, qvel, _ = _JOINT.initial_qpos_qvel(mjm, spec)
+        mjd.qpos[:], mjd.qvel[:] = qpos, qvel
+        with self.on_cpu():
+            self.m = mjw.put_model(mjm)
+            self.d = mjw.put_data(mjm, mjd, nworld=nworld)
+        #: Host views of the device arrays (the CPU device shares its memory with numpy).
+        self.ctrl = self.d.ctrl.numpy()
+        self.frictionloss = self.m.dof_frictionloss.numpy()
+        #: What a step starts from (`save`, `restore`): the state and the solver warmstart.
+        self._state = (self.d.qpos, self.d.qvel, self.d.qacc_warmstart, self.d.time)
+        self._saved = [wp.empty_like(a) for a in self._state]
+
+    def on_cpu(self) -> contextlib.ExitStack:
+        """The context MuJoCo Warp runs in: Warp's CPU device, Warp quiet (`_quiet`)."""
+        stack = contextlib.ExitStack()
+        stack.enter_context(self.wp.ScopedDevice("cpu"))
+        stack.enter_context(_quiet(self.wp))
+        return stack
+
+    def save(self) -> None:
+        """Keep what the next step starts from, for `restore`."""
+        for kept, now in zip(self._saved, self._state, strict=True):
+            self.wp.copy(kept, now)
+
+    def restore(self) -> None:
+        """Back to the state `save` kept: a step from it is the step taken from there."""
+        for kept, now in zip(self._saved, self._state, strict=True):
+            self.wp.copy(now, kept)
+
+    def step(self, ctrl: Any) -> None:
+        """One step of every world with the control row(s) ``ctrl``."""
+        self.ctrl[:] = ctrl
+        self.mjw.step(self.m, self.d)
+
+
+class MujocoWarp(Engine):
+    """The ``mujoco-joint`` model in MuJoCo Warp on the CPU: joint dry friction, float32."""
+
+    name = "mujoco-warp"
+    package = "mujoco_warp"
+    distribution = "mujoco-warp"
+    capabilities = Capabilities(
+        native_static_kinetic=False,
+        friction_modes=("kinetic", "static", "switch"),
+        normal_force=False,
+        stick_flag=False,
+        notes=(
+            "MuJoCo's joint frictionloss in MuJoCo Warp (float32, Warp's CPU device): one "
+            "coefficient, mu_s != mu_k only by switching frictionloss between steps "
+            "('switch'). No pid actuator (the plate servo is position + velocity + motor). "
+            "~200 steps/s on the CPU (Python launch overhead, the same for many worlds at "
+            "once); the first run on a machine compiles Warp's kernels (~30-45 s)."
+        ),
+    )
+
+    def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
+        return _WarpStepper(spec, meta)
+
+    def world_steps_per_second(
+        self, scenario: Scenario, *, t_end: float, dt: float, nworld: int, profile: str = "tuned"
+    ) -> float:
+        """World-steps per second of the bare engine stepping ``nworld`` copies of the run
+        at once (MuJoCo Warp's batched worlds), for the batched speed-up against one world:
+        the run's model, start and plate controls (``kinetic``), one control write and one
+        `mujoco_warp.step` a step for all worlds, nothing read back; the model's build and
+        the first step (which loads, or on a first run compiles, the kernels) not timed.
+
+        Raises
+        ------
+        ValueError
+            For ``nworld`` not an integer >= 1, or arguments out of range as `run_spec`.
+        """
+        if isinstance(nworld, bool) or not isinstance(nworld, int) or nworld < 1:
+            raise ValueError(f"nworld must be an integer >= 1, got {nworld!r}")
+        spec = self.run_spec(scenario, t_end=t_end, dt=dt, friction="kinetic", profile=profile)
+        world = _World(spec, nworld)
+        control = _JOINT.controls(spec.scenario, spec.dt, 0, spec.steps + 1)
+        with world.on_cpu():
+            world.step(control[0])
+            world.wp.synchronize()
+            start = time.perf_counter()
+            for row in control[1:]:
+                world.step(row)
+            world.wp.synchronize()
+            elapsed = time.perf_counter() - start
+        return spec.steps * nworld / elapsed
+
+
+class _WarpStepper(Stepper):
+    """A MuJoCo Warp run in progress: the model and data after the steps taken, the switch's
+    state, the outputs of every step so far.
+
+    It steps one step at a time from its own data, so a run in chunks is the one-shot run.
+    """
+
+    def __init__(self, spec: RunSpec, meta: dict[str, Any]) -> None:
+        self.spec, self.meta = spec, meta
+        self.world = _World(spec)
+        s = spec.scenario
+        self.bounds = (s.F_s, s.F_k)
+        self.switch = spec.friction == "switch"
+        self.stuck = PaperLawSwitch(spec).stuck
+        self.decide = observed_switch(spec)
+        self.outs: list[np.ndarray] = []  # per advance: the 5 outputs of each step taken
+        self.flags: list[np.ndarray] = []  # per advance: the stick state after each step
+        self.steps = 0  # steps taken
+        self.redone = 0
+
+    def advance(self, records: int) -> None:
+        spec, world = self.spec, self.world
+        s, dt = spec.scenario, spec.dt
+        stop = records * spec.record_every
+        first, nstep = self.steps, stop - self.steps
+        control = _JOINT.controls(s, dt, first, nstep)
+        t_end_of_step = np.arange(first + 1, stop + 1, dtype=np.float64) * dt
+        plate_accel = -(s.omega_b**2) * s.plate_position(t_end_of_step)
+        out = np.empty((nstep, 5))
+        flag = np.empty(nstep, dtype=bool)
+        d = world.d
+        qpos, qvel, frc = d.qpos.numpy(), d.qvel.numpy(), d.qfrc_constraint.numpy()
+        with world.on_cpu():
+            for j in range(nstep):
+                if self.switch:
+                    world.frictionloss[0, 1] = self.bounds[0 if self.stuck else 1]
+                    if self.stuck:
+                        world.save()
+                world.step(control[j])
+                if self.switch:
+                    x_end = float(qpos[0, 0] + qpos[0, 1])
+                    stuck, redo = self.decide(self.stuck, frc[0, 1], x_end, plate_accel[j])
+                    if redo:  # a slip in this step: take it again with mu_k N
+                        world.restore()
+                        world.frictionloss[0, 1] = self.bounds[1]
+                        world.step(control[j])
+                        self.redone += 1
+                    self.stuck = bool(stuck)
+                out[j] = (
+                    qpos[0, 0] + qpos[0, 1],
+                    qvel[0, 0] + qvel[0, 1],
+                    qpos[0, 0],
+                    qvel[0, 0],
+                    frc[0, 1],
+                )
+                flag[j] = self.stuck
+        self.outs.append(out)
+        self.flags.append(flag)
+        self.steps = stop
+
+    def trajectory(self) -> Trajectory:
+        spec, meta = self.spec, self.meta
+        s, every, steps = spec.scenario, spec.record_every, self.steps
+        out = np.concatenate(self.outs)[every - 1 :: every].T
+        start = np.array(
+            [spec.x0, spec.v0, float(s.plate_position(0.0)), float(s.plate_velocity(0.0)), 0.0]
+        )
+        rec = np.column_stack([start, out])
+        rec[4, 0] = rec[4, 1]  # the start repeats the first recorded step's friction
+        t = np.arange(steps // every + 1, dtype=np.float64) * every * spec.dt
+
+        track = np.abs(rec[2] - s.plate_position(t))
+        meta["plate_tracking_error"] = float(track.max())
+        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        meta["precision"] = "float32"
+        if self.switch:
+            held = np.concatenate(self.flags)
+            meta["coefficient_switches"] = int(np.count_nonzero(np.diff(held.astype(np.int8))))
+            meta["redone_steps"] = self.redone
+        return Trajectory(
+            scenario=s,
+            t=t,
+            x=rec[0].copy(),
+            v=rec[1].copy(),
+            x_b=rec[2].copy(),
+            v_b=rec[3].copy(),
+            friction=rec[4].copy(),
+            meta=meta,
+        )
