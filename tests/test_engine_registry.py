@@ -1,8 +1,8 @@
 """The same checks for every registered engine x variant x friction mode x profile.
 
 Each case is short -- a quarter of a surface period of the stick-slip case at dt = 2e-5
-(~240 steps, a slip and part of a slide) -- so the whole matrix runs in seconds; the
-accuracy bars live in the per-engine tests.
+(~240 steps, a slip and part of a slide; fewer for the slow variants of `SHORT_CASES`) --
+so the whole matrix runs in seconds; the accuracy bars live in the per-engine tests.
 """
 
 from __future__ import annotations
@@ -28,6 +28,10 @@ CASES = [
     for mode in engine.capabilities.friction_modes
     for profile in PROFILES
 ]
+#: The variants whose cases run a share of T_END, with why: MuJoCo Warp steps ~200 times a
+#: second on the CPU (~70 on the loaded machine: its ~45 runs of the whole horizon took
+#: 125 s there); 0.4 T_END is 96 steps, past the slip at step 71.
+SHORT_CASES = {"mujoco-warp": 0.4}
 ARRAYS = ("t", "x", "v", "x_b", "v_b", "friction")
 OPTIONAL = ("phase", "normal", "stuck")
 
@@ -39,10 +43,15 @@ def _engine(name: str) -> Engine:
     return engine
 
 
+def _t_end(name: str) -> float:
+    """The horizon of ``name``'s cases: T_END, or its share of it (`SHORT_CASES`)."""
+    return T_END * SHORT_CASES.get(name, 1.0)
+
+
 def _run(name: str, mode: str, profile: str, **kwargs: object) -> Trajectory:
     traj = _engine(name).simulate(
         SCENARIO,
-        t_end=T_END,
+        t_end=_t_end(name),
         dt=DT,
         friction=mode,
         profile=profile,
@@ -99,10 +108,10 @@ def test_time_is_monotonic_on_the_step_grid(
     runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
 ) -> None:
     """t starts at 0, grows by dt and covers [0, t_end] to within one step."""
-    t = _plain(runs, name, mode, profile).t
+    t, t_end = _plain(runs, name, mode, profile).t, _t_end(name)
     assert t[0] == 0.0
     np.testing.assert_allclose(np.diff(t), DT, rtol=1e-9)  # dt * k in floating point
-    assert T_END - DT < t[-1] < T_END + DT
+    assert t_end - DT < t[-1] < t_end + DT
 
 
 @pytest.mark.parametrize(("name", "mode", "profile"), CASES)
@@ -148,7 +157,7 @@ def test_record_every_keeps_every_nth_step(
     full = _plain(runs, name, mode, profile)
     thin = _run(name, mode, profile, record_every=every)
     np.testing.assert_allclose(np.diff(thin.t), every * DT, rtol=1e-9)
-    assert T_END - every * DT < thin.t[-1] < T_END + every * DT
+    assert _t_end(name) - every * DT < thin.t[-1] < _t_end(name) + every * DT
     n = min(len(thin.t), len(full.t[::every]))
     assert n >= len(thin.t) - 1  # at most the last sample lies past the full run's end
     np.testing.assert_array_equal(thin.t[:n], full.t[::every][:n])
@@ -156,8 +165,8 @@ def test_record_every_keeps_every_nth_step(
     np.testing.assert_allclose(thin.v[:n], full.v[::every][:n], rtol=0, atol=V_TOL)
 
 
-#: Where a chunked run is stopped and resumed, in units of T_END: off the record grid
-#: (0.37), twice at the same time (0.1: no step), and at the end.
+#: Where a chunked run is stopped and resumed, in units of its horizon (`_t_end`): off the
+#: record grid (0.37), twice at the same time (0.1: no step), and at the end.
 CHUNKS = (0.1, 0.1, 0.37, 0.6, 1.0)
 
 
@@ -167,7 +176,7 @@ def _chunked(name: str, mode: str, profile: str, record_every: int = 1) -> Traje
         SCENARIO, dt=DT, friction=mode, profile=profile, record_every=record_every
     ) as run:
         for share in CHUNKS:
-            traj = run.advance(share * T_END)
+            traj = run.advance(share * _t_end(name))
             assert traj.ok, traj.message
     return traj
 
@@ -278,8 +287,9 @@ def test_run_spec_is_the_validated_run(name: str) -> None:
 
 
 #: The variants that time their bare engine (`Engine.bare_steps_per_second`); Drake's
-#: cost is its integrator's, not the adapter's, and MJX's its compiled scan's, so they
-#: have none.
+#: cost is its integrator's, not the adapter's, MJX's its compiled scan's and MuJoCo Warp's
+#: its kernel launches' (timed per world by `MujocoWarp.world_steps_per_second`; the
+#: engine benchmark's 20-period runs would take minutes each), so they have none.
 BARE_BENCHMARKS = {"mujoco-joint", "mujoco-contact", "pymunk", "pybullet", "dart", "box2d", "physx"}
 
 
@@ -324,6 +334,7 @@ def test_registry_has_the_issue_variants() -> None:
         "box2d",
         "physx",
         "mjx",
+        "mujoco-warp",
     } <= set(REGISTRY)
 
 
