@@ -147,6 +147,15 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("mjx", "static", "tuned"): 2.04e4,
     ("mjx", "switch", "default"): 7.62e3,
     ("mjx", "switch", "tuned"): 8.95e3,
+    # `measure(["mujoco-warp"])` between two `measure(["pymunk"])`, pymunk at ~1.0x its
+    # figures above both times. Not counted: the first run on a machine, which compiles
+    # Warp's kernels (~45-85 s) into Warp's cache; a later process loads them (~3 s).
+    ("mujoco-warp", "kinetic", "default"): 215.0,
+    ("mujoco-warp", "kinetic", "tuned"): 67.5,
+    ("mujoco-warp", "static", "default"): 203.0,
+    ("mujoco-warp", "static", "tuned"): 134.0,
+    ("mujoco-warp", "switch", "default"): 175.0,
+    ("mujoco-warp", "switch", "tuned"): 131.0,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -163,6 +172,7 @@ START_SECONDS: dict[str, float] = {
     "box2d": 0.0,
     "physx": 0.0012,
     "mjx": 0.012,
+    "mujoco-warp": 0.18,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,

@@ -19,13 +19,14 @@ figure). ``default`` is MuJoCo's defaults, far too soft for a 0.47 g block (see 
 
 Stepping: one `mujoco_warp.step` per step in a Python loop inside
 ``warp.ScopedDevice("cpu")`` (CUDA graph capture, MuJoCo Warp's fast path, is CUDA only),
-the control row written before it and the state read back after it. A step is ~120
+the control row written before it and the state read back after it. A step is ~125
 kernel launches, each costing Python's launch overhead, so a run goes at ~200 steps/s
 whatever the model's size; the same launches step many worlds at once (``nworld``), which
 `MujocoWarp.world_steps_per_second` measures. The first run in a process loads the
-compiled kernels; the first run on a machine compiles them (~30-45 s), into Warp's kernel
-cache (``$WARP_CACHE_PATH``, else the user cache directory, ``~/.cache/warp/<version>`` on
-Linux), which every later process reuses.
+compiled kernels (3.3 s for a whole first run, measured on the loaded machine); the first
+run on a machine compiles them (84 s there), into Warp's kernel cache (``$WARP_CACHE_PATH``,
+else the user cache directory, ``~/.cache/warp/<version>`` on Linux; 5.5 MB), which every
+later process reuses. Nothing else is written.
 
 Friction is the frictionloss constraint force on the block's joint (``qfrc_constraint``),
 the friction the step applied; sample k is the state after k steps with the friction of
@@ -175,7 +176,7 @@ class MujocoWarp(Engine):
             "coefficient, mu_s != mu_k only by switching frictionloss between steps "
             "('switch'). No pid actuator (the plate servo is position + velocity + motor). "
             "~200 steps/s on the CPU (Python launch overhead, the same for many worlds at "
-            "once); the first run on a machine compiles Warp's kernels (~30-45 s)."
+            "once); the first run on a machine compiles Warp's kernels (~45-85 s)."
         ),
     )
 

@@ -323,7 +323,8 @@ def _wall(plan: list[tuple[EngineRun, float]], scenario: Scenario) -> float:
 
 
 def test_compare_leaves_the_costliest_engines_out_and_says_so(tmp_path: Path) -> None:
-    """drake-continuous (and mjx where installed) run only when named: one note each."""
+    """drake-continuous (and mjx, mujoco-warp where installed) run only when named: one
+    note each."""
     if not REGISTRY["drake-continuous"].available():
         pytest.skip("drake is not installed")
     code, _, stderr = invoke(

@@ -4,8 +4,8 @@ MuJoCo Warp on the CPU steps ~200 times a second (~70 on the loaded shared machi
 the cases are short: 2800 steps of the stick-slip case (its first slip, two reversals, a
 stick and the next slip), one surface period of the continuous stick, 1600 steps of the
 reversal case, all at dt = 1e-5 (float32, MuJoCo Warp's only precision). The first run
-on a machine compiles Warp's kernels (~30-45 s, into Warp's kernel cache); later
-processes load them in about a second.
+on a machine compiles Warp's kernels (84 s on the loaded machine, into Warp's kernel
+cache); later processes load them in a few seconds.
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ def test_reversal_follows_the_papers_law() -> None:
 
 
 def test_batched_worlds_share_the_launches() -> None:
-    """A MuJoCo Warp step on the CPU is its ~120 kernel launches' Python overhead, so many
+    """A MuJoCo Warp step on the CPU is its ~125 kernel launches' Python overhead, so many
     worlds step in about the time of one: measured (medians of 3 on the loaded machine,
     100 steps) 119 world-steps/s for 1 world, 2.1e3 for 16, 6.8e3 for 64, 2.1e4 for 256
     and 6.7e4 for 1024 (16, 52, 164 and 509 times one). Bar: 16 worlds at least 5 times

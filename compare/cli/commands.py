@@ -35,6 +35,7 @@ from ..cluster import ClusterInterrupted, check_workers
 from ..cost import (
     LIMIT_SECONDS,
     SECONDS_PER_SIMULATED_SECOND,
+    STEPS_PER_SECOND,
     check_limit,
     describe,
     estimate_seconds,
@@ -324,14 +325,19 @@ def _wiper(key: str, unit: str = "") -> str:
 #: How `solve` names the step its recording is sampled at (it has no ``--dt``).
 SAMPLING_STEP = f"the recording's sampling step dt ({DEFAULTS['dt'][0]:g} s)"
 #: The engine variants `compare` leaves out unless named, with why: each costs far more
-#: than the others on one scenario (`compare.cost` prices drake-continuous's runs; mjx's
-#: JAX compilation, not in the estimate, is timed in `engines.mjx_adapter`).
+#: than the others on one scenario (`compare.cost` prices drake-continuous's and
+#: mujoco-warp's runs; mjx's JAX compilation, not in the estimate, is timed in
+#: `engines.mjx_adapter`).
 LEFT_OUT_OF_COMPARE = {
     "drake-continuous": (
         f"~{SECONDS_PER_SIMULATED_SECOND['drake-continuous', 'native', 'tuned']:.0f} s of "
         "compute per simulated second, tuned"
     ),
     "mjx": "its JAX scans compile for 30-60 s before the first step",
+    "mujoco-warp": (
+        f"~{STEPS_PER_SECOND['mujoco-warp', 'switch', 'tuned']:.0f} steps/s on Warp's CPU "
+        "device, tuned"
+    ),
 }
 
 SuiteOpt = Annotated[
