@@ -11,11 +11,14 @@ plate's ``pid`` actuator becomes the position, velocity and motor actuators it s
 (`servo_without_pid`).
 
 Profiles: ``tuned`` is mujoco-joint's (Euler, frictionloss ``solref`` 2 dt and ``solimp``
-0.99, one NoSlip sweep), measured here in MuJoCo Warp too. Unlike MJX, MuJoCo Warp has a
-NoSlip solver, so the sweep stays: in continuous stick (one surface period of alpha 1.2,
-Omega 0.8, ``static``, dt = 1e-5) the block creeps 8.6e-10 x_s with it (float32 rounding;
-C MuJoCo: 2e-18) and 7.04e-5 x_s without it (C MuJoCo without it: the same 7.04e-5, MJX's
-figure). ``default`` is MuJoCo's defaults, far too soft for a 0.47 g block (see the tests).
+0.99, one NoSlip sweep; each measured in C MuJoCo, see `MujocoJoint.xml`), measured here
+in MuJoCo Warp as a whole and for NoSlip alone. As a whole: 1.227e-3 x_s of error on the
+stick-slip case's first 2800 steps at dt = 1e-5, against 3.046 x_s with MuJoCo's defaults
+(``default``, far too soft for a 0.47 g block). NoSlip: unlike MJX, MuJoCo Warp has a NoSlip
+solver, so the sweep stays: in continuous stick (one surface period of alpha 1.2, Omega
+0.8, ``static``, dt = 1e-5) the block creeps 8.6e-10 x_s with it (float32 rounding; C
+MuJoCo: 2e-18) and 7.04e-5 x_s without it (C MuJoCo without it: the same 7.04e-5, MJX's
+figure).
 
 Stepping: one `mujoco_warp.step` per step in a Python loop inside
 ``warp.ScopedDevice("cpu")`` (CUDA graph capture, MuJoCo Warp's fast path, is CUDA only),
