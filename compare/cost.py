@@ -175,6 +175,15 @@ STEPS_PER_SECOND: dict[Key, float] = {
     ("newton", "static", "tuned"): 474,
     ("newton", "switch", "default"): 586,
     ("newton", "switch", "tuned"): 787,
+    # `measure(["mujoco-warp"])` between two `measure(["pymunk"])`, pymunk at ~1.0x its
+    # figures above both times. Not counted: the first run on a machine, which compiles
+    # Warp's kernels (~45-85 s) into Warp's cache; a later process loads them (~3 s).
+    ("mujoco-warp", "kinetic", "default"): 215.0,
+    ("mujoco-warp", "kinetic", "tuned"): 67.5,
+    ("mujoco-warp", "static", "default"): 203.0,
+    ("mujoco-warp", "static", "tuned"): 134.0,
+    ("mujoco-warp", "switch", "default"): 175.0,
+    ("mujoco-warp", "switch", "tuned"): 131.0,
 }
 
 #: Seconds a run of the variant takes besides its steps (building the model, the first
@@ -194,6 +203,7 @@ START_SECONDS: dict[str, float] = {
     "simbody-hc": 0.0088,
     "simbody-ecf": 0.027,
     "newton": 0.18,
+    "mujoco-warp": 0.18,
 }
 
 #: Wall seconds per simulated second of the time-adaptive variants, per (variant,

@@ -24,6 +24,7 @@ from .box2d_adapter import Box2DEngine
 from .bullet_adapter import BulletEngine
 from .dart_adapter import DartEngine
 from .drake_adapter import DrakeContinuous, DrakeDiscrete
+from .mjwarp_adapter import MujocoWarp
 from .mjx_adapter import MjxEngine
 from .mujoco_adapter import MujocoContact, MujocoJoint
 from .newton_adapter import NewtonEngine
@@ -46,6 +47,7 @@ BUILT_IN["mjx"] = MjxEngine()
 BUILT_IN["simbody-hc"] = SimbodyHuntCrossley()
 BUILT_IN["simbody-ecf"] = SimbodyExponential()
 BUILT_IN["newton"] = NewtonEngine()
+BUILT_IN["mujoco-warp"] = MujocoWarp()
 
 #: The entry-point group a package registers its engine adapters under.
 PLUGIN_GROUP = "stickslip.engines"

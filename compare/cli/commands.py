@@ -325,8 +325,8 @@ def _wiper(key: str, unit: str = "") -> str:
 #: How `solve` names the step its recording is sampled at (it has no ``--dt``).
 SAMPLING_STEP = f"the recording's sampling step dt ({DEFAULTS['dt'][0]:g} s)"
 #: The engine variants `compare` leaves out unless named, with why: each costs far more
-#: than the others on one scenario (`compare.cost` prices drake-continuous's, Simbody's and
-#: newton's runs; mjx's JAX compilation, not in the estimate, is timed in
+#: than the others on one scenario (`compare.cost` prices drake-continuous's, Simbody's,
+#: newton's and mujoco-warp's runs; mjx's JAX compilation, not in the estimate, is timed in
 #: `engines.mjx_adapter`).
 LEFT_OUT_OF_COMPARE = {
     "drake-continuous": (
@@ -345,6 +345,10 @@ LEFT_OUT_OF_COMPARE = {
         )
         for name in ("simbody-hc", "simbody-ecf")
     },
+    "mujoco-warp": (
+        f"~{STEPS_PER_SECOND['mujoco-warp', 'switch', 'tuned']:.0f} steps/s on Warp's CPU "
+        "device, tuned"
+    ),
 }
 
 SuiteOpt = Annotated[
