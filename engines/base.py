@@ -36,6 +36,7 @@ __all__ = [
     "RunSpec",
     "Stepper",
     "explicit_spring_switch",
+    "note_plate_tracking",
 ]
 
 #: Friction modes: one coefficient (kinetic or static), the emulated switch of the paper's
@@ -177,6 +178,17 @@ class PaperLawSwitch:
         elif self.sticks(need, hold):
             self.stuck = True  # the engine stops the block in this step; hold it from the next
         return self.mu_k
+
+
+def note_plate_tracking(
+    meta: dict[str, Any], scenario: Scenario, x_plate: np.ndarray, x_b: np.ndarray
+) -> None:
+    """Write rule 8's plate tracking error into ``meta``: max |x_plate - x_b| [m], the
+    plate as the engine moved it against the prescribed x_b at the same samples, as
+    ``plate_tracking_error``, and over x_s as ``plate_tracking_error_xs``."""
+    worst = float(np.max(np.abs(x_plate - x_b)))
+    meta["plate_tracking_error"] = worst
+    meta["plate_tracking_error_xs"] = worst / scenario.x_s
 
 
 def explicit_spring_switch(spec: RunSpec) -> Callable[[float, float, float, float], float]:

@@ -54,7 +54,14 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, RunSpec, Stepper, explicit_spring_switch
+from .base import (
+    Capabilities,
+    Engine,
+    RunSpec,
+    Stepper,
+    explicit_spring_switch,
+    note_plate_tracking,
+)
 
 __all__ = [
     "ITERATIONS",
@@ -277,9 +284,7 @@ class _Box2DStepper(Stepper):
         t = np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt
         # The start has no step yet: it repeats the forces of the first recorded step.
         rec = np.vstack([np.array(self.rows).T, np.array(self.forces[:1] + self.forces).T])
-        track = np.abs(rec[2] - s.plate_position(t))
-        meta["plate_tracking_error"] = float(track.max())
-        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        note_plate_tracking(meta, s, rec[2], s.plate_position(t))
         world, (vel_it, pos_it) = self.model.world, ITERATIONS
         meta["settings"] = {
             "velocity_iterations": vel_it,

@@ -64,7 +64,14 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, RunSpec, Stepper, explicit_spring_switch
+from .base import (
+    Capabilities,
+    Engine,
+    RunSpec,
+    Stepper,
+    explicit_spring_switch,
+    note_plate_tracking,
+)
 
 __all__ = [
     "CONTACT_SLOP",
@@ -382,9 +389,7 @@ class _BulletStepper(Stepper):
         rec[4:, 0] = rec[4:, 1]
         t = np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt
         x_b, normal = rec[2], rec[5]
-        track = np.abs(x_b - s.plate_position(t))
-        meta["plate_tracking_error"] = float(track.max())
-        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        note_plate_tracking(meta, s, x_b, s.plate_position(t))
         meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
         meta["contact_points_min"] = int(self.points_min)
         meta["settings"] = dict(p.getPhysicsEngineParameters(physicsClientId=self.model.client))

@@ -76,7 +76,7 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper, note_plate_tracking
 
 __all__ = ["TUNED_SETTINGS", "DartEngine", "DartModel", "build_model"]
 
@@ -339,11 +339,9 @@ class _DartStepper(Stepper):
         # The start has no step yet: it repeats the forces of the first recorded step.
         out[0, 4:] = out[1, 4:]
         t = np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt
-        track = np.abs(out[:, 2] - s.plate_position(t))
         meta["spring"] = model.spring
         meta["settings"] = _settings(model.world)
-        meta["plate_tracking_error"] = float(track.max())
-        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        note_plate_tracking(meta, s, out[:, 2], s.plate_position(t))
         if self.rule is not None:
             meta["coefficient_switches"] = self.switches
         return Trajectory(

@@ -55,7 +55,7 @@ from numpy.typing import NDArray
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, RunSpec, Stepper
+from .base import Capabilities, Engine, RunSpec, Stepper, note_plate_tracking
 
 __all__ = [
     "CONTINUOUS_TUNED",
@@ -412,9 +412,7 @@ def _trajectory(
     s = spec.scenario
     every = spec.record_every
     t = np.arange(0, (len(state) - 1) * every + 1, every, dtype=np.float64) * spec.dt
-    track = np.abs(state[:, 0] - s.plate_position(t))
-    meta["plate_tracking_error"] = float(track.max())
-    meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+    note_plate_tracking(meta, s, state[:, 0], s.plate_position(t))
     normal = force[:, 2].copy()
     meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
     return Trajectory(

@@ -60,8 +60,8 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
-from .mujoco_adapter import MujocoJoint, observed_switch, servo_without_pid
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper, note_plate_tracking
+from .mujoco_adapter import MujocoJoint, observed_switch, servo_without_pid, thinned_samples
 
 __all__ = ["MujocoWarp", "warp_xml"]
 
@@ -278,18 +278,9 @@ class _WarpStepper(Stepper):
 
     def trajectory(self) -> Trajectory:
         spec, meta = self.spec, self.meta
-        s, every, steps = spec.scenario, spec.record_every, self.steps
-        out = np.concatenate(self.outs)[every - 1 :: every].T
-        start = np.array(
-            [spec.x0, spec.v0, float(s.plate_position(0.0)), float(s.plate_velocity(0.0)), 0.0]
-        )
-        rec = np.column_stack([start, out])
-        rec[4, 0] = rec[4, 1]  # the start repeats the first recorded step's friction
-        t = np.arange(steps // every + 1, dtype=np.float64) * every * spec.dt
-
-        track = np.abs(rec[2] - s.plate_position(t))
-        meta["plate_tracking_error"] = float(track.max())
-        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        s = spec.scenario
+        t, rec = thinned_samples(spec, np.concatenate(self.outs)[: self.steps])
+        note_plate_tracking(meta, s, rec[2], s.plate_position(t))
         meta["precision"] = "float32"
         if self.switch:
             held = np.concatenate(self.flags)

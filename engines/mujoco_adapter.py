@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
+from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper, note_plate_tracking
 
 __all__ = [
     "SLIP_CHECKS",
@@ -204,9 +204,7 @@ class _MujocoEngine(Engine):
         x, v = self.block_state(qpos, qvel)
         friction, normal = self.forces(s, x, sensors)
         x_b, v_b = qpos[:, 0], qvel[:, 0]
-        track = np.abs(x_b - s.plate_position(t))
-        meta["plate_tracking_error"] = float(track.max())
-        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        note_plate_tracking(meta, s, x_b, s.plate_position(t))
         if normal is not None:
             meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
         return Trajectory(
@@ -438,6 +436,23 @@ def observed_switch(spec: RunSpec) -> Callable[[Any, Any, Any, Any], NDArray[np.
         return np.array([math.isfinite(need) and law.sticks(need, hold), False])
 
     return decide
+
+
+def thinned_samples(
+    spec: RunSpec, per_step: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(t, rows) of a run of ``mujoco-joint``'s model outside C MuJoCo (MJX, MuJoCo Warp)
+    from its ``per_step`` (steps, 5) outputs -- x, v, x_b, v_b, friction after each step:
+    every ``record_every``-th, the start in front (rule 6), whose friction repeats the
+    first recorded step's (rule 7)."""
+    s, every = spec.scenario, spec.record_every
+    start = np.array(
+        [spec.x0, spec.v0, float(s.plate_position(0.0)), float(s.plate_velocity(0.0)), 0.0]
+    )
+    rows = np.column_stack([start, per_step[every - 1 :: every].T])
+    rows[4, 0] = rows[4, 1]
+    t = np.arange(len(per_step) // every + 1, dtype=np.float64) * every * spec.dt
+    return t, rows
 
 
 def servo_without_pid(xml: str) -> str:

@@ -64,7 +64,14 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, RunSpec, Stepper, explicit_spring_switch
+from .base import (
+    Capabilities,
+    Engine,
+    RunSpec,
+    Stepper,
+    explicit_spring_switch,
+    note_plate_tracking,
+)
 
 __all__ = [
     "PLATE_DRIVES",
@@ -381,9 +388,7 @@ class _NewtonStepper(Stepper):
         rec = np.concatenate(self.rec, axis=1)
         # The start has no step yet: it repeats the friction of the first recorded step.
         rec[4, 0] = rec[4, 1]
-        track = np.abs(rec[2] - np.concatenate(self.x_b))
-        meta["plate_tracking_error"] = float(track.max())
-        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        note_plate_tracking(meta, s, rec[2], np.concatenate(self.x_b))
         meta["settings"] = {
             "solver": self.solver,
             "plate_drive": self.drive,

@@ -58,7 +58,14 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import Capabilities, Engine, RunSpec, Stepper, explicit_spring_switch
+from .base import (
+    Capabilities,
+    Engine,
+    RunSpec,
+    Stepper,
+    explicit_spring_switch,
+    note_plate_tracking,
+)
 
 __all__ = [
     "BLOCK_SHAPES",
@@ -332,9 +339,7 @@ class _PhysxStepper(Stepper):
         rec = np.concatenate(self.rec, axis=1)
         # The start has no step yet: it repeats the forces of the first recorded step.
         rec[4:, 0] = rec[4:, 1]
-        track = np.abs(rec[2] - np.concatenate(self.x_b))
-        meta["plate_tracking_error"] = float(track.max())
-        meta["plate_tracking_error_xs"] = float(track.max() / s.x_s)
+        note_plate_tracking(meta, s, rec[2], np.concatenate(self.x_b))
         meta["normal_min"], meta["normal_max"] = float(rec[5].min()), float(rec[5].max())
         config, block = self.model.system.config, self.model.block
         meta["settings"] = {

@@ -53,7 +53,7 @@ import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, RunSpec, Stepper
+from .base import Capabilities, Engine, RunSpec, Stepper, note_plate_tracking
 
 __all__ = [
     "ECF_TUNED",
@@ -295,8 +295,7 @@ class _SimbodyStepper(Stepper):
         rec = np.concatenate(self.rec, axis=1)
         t = np.arange(0, self.records * spec.record_every + 1, spec.record_every, dtype=np.float64)
         t *= spec.dt
-        track = np.abs(rec[2] - spec.scenario.plate_position(t))
-        meta["plate_tracking_error_xs"] = float(track.max() / spec.scenario.x_s)
+        note_plate_tracking(meta, spec.scenario, rec[2], spec.scenario.plate_position(t))
         meta["normal_min"], meta["normal_max"] = float(rec[5].min()), float(rec[5].max())
         return Trajectory(
             scenario=spec.scenario,
