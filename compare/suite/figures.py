@@ -58,6 +58,9 @@ REFERENCE_STYLE: dict[str, Any] = {"color": "black", "lw": 0.9, "ls": (0, (4, 2)
 #: where the two part (dashes over many cycles are noise to the eye, the zoom beside it
 #: compares them, and they weigh ~10 % of a page's figures as PNG).
 WHOLE_RUN_REFERENCE_STYLE: dict[str, Any] = {"color": "0.6", "lw": 3.2, "zorder": 1}
+#: The engines' line colours in the headline figure: matplotlib's cycle but its grey (C7),
+#: which vanishes on that band.
+RUN_COLOURS = tuple(f"C{k}" for k in range(10) if k != 7)
 #: Marker of each friction mode in the cost-accuracy chart.
 MODE_MARKERS = {"native": "*", "switch": "o", "kinetic": "s", "static": "^"}
 
@@ -261,7 +264,7 @@ def scenario_figures(
         exact = sol.sample(run.t)
         error = np.abs(run.x - exact.x) / s.x_s
         t_worst = run.t[int(np.argmax(error))]
-        color = f"C{i % 10}"
+        color = RUN_COLOURS[i % len(RUN_COLOURS)]
         title = (
             f"{run.run.variant} · {run.run.friction} · {run.run.profile} · {seconds(run.run.dt)}"
         )
