@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 from test_sweep import _cli, _wait_for_cells
 
+from compare.cli.commands import EXIT_INTERRUPTED
 from compare.files import (
     LOCK_NAME,
     OutputError,
@@ -78,21 +79,26 @@ def test_two_suites_started_together_into_one_out(tmp_path):
 
 def test_a_sweep_and_its_resume_at_the_same_time(tmp_path):
     """A --resume of a sweep that is still running is refused while it runs (before: both
-    ran, writing the same tasks)."""
+    ran, writing the same tasks). The first sweep is made long (36 cells of 600 periods,
+    minutes of work) and Ctrl-C'd once the refusal is seen: a short one could finish between
+    its first cell and the --resume (seen in CI: the --resume then found all 12 tasks done)."""
     out = tmp_path / "atlas"
-    args = ("--eta", "0.85", "--omega", "0.5:1.5:3", "--alpha", "0.5:4:3", "--engines",
-            "pymunk", "--periods", "60", "--states", "rest,still", "--workers", "1")  # fmt: skip
+    args = ("--eta", "0.85", "--omega", "0.5:1.5:6", "--alpha", "0.5:4:6", "--engines",
+            "pymunk", "--periods", "600", "--states", "rest,still", "--workers", "1")  # fmt: skip
     first = subprocess.Popen(_cli(*args, "--out", str(out)), stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
     try:
         _wait_for_cells(first, out, 1)
         second = subprocess.run(_cli(*args, "--out", str(out), "--resume"), capture_output=True,
                                 text=True, timeout=120)  # fmt: skip
+        assert first.poll() is None, "the first sweep ended before the --resume was refused"
         assert second.returncode == 2
         errors = [line for line in second.stderr.splitlines() if not line.startswith("note: ")]
         assert errors == [f"stickslip: error: --out {out} is in use by another stickslip run "
                           f"(pid {first.pid})"]  # fmt: skip
-        assert first.wait(timeout=300) == 0
+        os.killpg(first.pid, signal.SIGINT)
+        assert first.wait(timeout=120) == EXIT_INTERRUPTED
+        assert not (out / LOCK_NAME).exists()
     finally:
         if first.poll() is None:
             os.killpg(first.pid, signal.SIGKILL)
