@@ -30,6 +30,7 @@ from .mujoco_adapter import MujocoContact, MujocoJoint
 from .newton_adapter import NewtonEngine
 from .physx_adapter import PhysxEngine
 from .pymunk_adapter import PymunkEngine
+from .settings import Setting, SettingsSpace, SettingValue
 from .simbody_adapter import SimbodyExponential, SimbodyHuntCrossley
 
 #: The adapters that ship with stickslip, by variant name.
@@ -150,5 +151,8 @@ __all__ = [
     "Registry",
     "Run",
     "RunSpec",
+    "Setting",
+    "SettingValue",
+    "SettingsSpace",
     "get",
 ]

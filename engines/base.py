@@ -17,14 +17,16 @@ import importlib.util
 import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from contextlib import AbstractContextManager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
 
 from reference import RunInfo, Scenario, Trajectory
+
+from .settings import SettingsSpace, SettingValue
 
 __all__ = [
     "FRICTION_MODES",
@@ -35,6 +37,7 @@ __all__ = [
     "Run",
     "RunSpec",
     "Stepper",
+    "check_profile_name",
     "explicit_spring_switch",
     "note_plate_tracking",
 ]
@@ -44,6 +47,10 @@ __all__ = [
 FRICTION_MODES = ("kinetic", "static", "switch", "native")
 #: Settings profiles: what a new user gets, and the best settings found.
 PROFILES = ("default", "tuned")
+#: Characters a profile's name may have (it becomes part of file names).
+PROFILE_NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-.")
+#: The longest profile name accepted.
+PROFILE_NAME_MAX = 40
 #: The coarsest step accepted: the natural period must be resolved by this many steps.
 MIN_STEPS_PER_NATURAL_PERIOD = 20
 
@@ -79,6 +86,8 @@ class RunSpec:
 
     ``t_end`` is the horizon of a one-shot run (`Engine.simulate`); a run started with
     `Engine.start` has none (``inf``): its `Run.advance` calls say how far it goes.
+    ``settings`` is the full point of the engine's `Engine.settings_space` the run takes
+    (every declared setting, by name): its profile's, or the caller's.
     """
 
     scenario: Scenario
@@ -89,6 +98,7 @@ class RunSpec:
     friction: str
     profile: str
     record_every: int
+    settings: Mapping[str, SettingValue] = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -250,11 +260,12 @@ class Engine(ABC):
     `simulate` is that run advanced once, to t_end):
 
     5. They may assume ``spec`` is valid (`run_spec` made it): 0 < dt <= `max_dt`,
-       ``spec.friction`` one of the declared modes, ``spec.profile`` one of `PROFILES`,
-       ``spec.record_every`` an int >= 1, ``spec.x0`` and ``spec.v0`` finite floats
-       (relative rest on the plate, x_b(0) and x_b'(0), unless the caller gave them). They
-       must not validate again, and must not use ``spec.t_end`` (``inf`` for a run of
-       `start`). `_start` builds the model at the run's start and takes no step.
+       ``spec.friction`` one of the declared modes, ``spec.settings`` a full, checked
+       point of `settings_space` (rule 18), ``spec.record_every`` an int >= 1,
+       ``spec.x0`` and ``spec.v0`` finite floats (relative rest on the plate, x_b(0) and
+       x_b'(0), unless the caller gave them). They must not validate again, and must
+       not use ``spec.t_end`` (``inf`` for a run of `start`). `_start` builds the
+       model at the run's start and takes no step.
     6. `Stepper.advance` (``records``) steps on from where the engine is -- its own state,
        never rebuilt from (x, v) -- until ``records`` recorded intervals after the start
        are taken: records * record_every steps of dt from t = 0 in all, those of earlier
@@ -331,17 +342,23 @@ class Engine(ABC):
         are; only where the engine has one (``native_static_kinetic``). `default_friction`
         is ``"native"`` where declared, else ``"switch"``, else the first mode.
 
-    **Profiles** (``spec.profile``, one of `PROFILES`); the model (bodies, joints, plate
-    drive, spring, how forces are read) is the same in both:
+    **Settings and profiles** (``spec.settings``; ``spec.profile`` only names them):
 
-    18. ``"default"`` -- what a new user of the engine gets: the engine's defaults for
-        every setting the model does not dictate (integrator, solver, tolerances,
-        damping, contact softness).
-    19. ``"tuned"`` -- the best settings found. Each one it changes is justified in the
-        adapter's source by a measurement (a comment or a settings constant saying what
-        was tried and what it gave, e.g. "1.3e-3 against 2.4e-2 x_s at dt = 1e-5"); a
-        setting measured to make no difference stays at its default, and that is said
-        too.
+    18. ``settings_space`` -- a `~engines.settings.SettingsSpace` of every setting a user
+        of the engine may change on this model (integrator, solver, tolerances,
+        iterations, contact softness, how a state is read out): its type, range or
+        choices, unit, meaning, and as its default what a new user gets (the engine's own
+        default, read back from the engine in the adapter's tests where it can be). The
+        model (bodies, joints, plate drive, spring) is the same at every point. The
+        adapter builds its engine from ``spec.settings`` alone, never from
+        ``spec.profile`` (a user's profile of the tuned values is the tuned run, bit for
+        bit), and reports the values in force in ``meta["settings"]``.
+    19. ``tuned_settings`` -- the ``"tuned"`` profile, as its changes to the defaults
+        (``"default"`` is the defaults): the best settings found. Each change is
+        justified in the adapter's source by a measurement (a comment or a settings
+        constant saying what was tried and what it gave, e.g. "1.3e-3 against 2.4e-2
+        x_s at dt = 1e-5"); a setting measured to make no difference stays at its
+        default, and that is said too.
 
     **Optional hooks**:
 
@@ -362,6 +379,22 @@ class Engine(ABC):
     package: ClassVar[str]
     distribution: ClassVar[str]
     capabilities: ClassVar[Capabilities]
+    settings_space: ClassVar[SettingsSpace] = SettingsSpace()
+    tuned_settings: ClassVar[Mapping[str, SettingValue]] = {}
+
+    def profile_settings(self, profile: str) -> dict[str, SettingValue]:
+        """The full settings point of a built-in profile: ``"default"``, the declared
+        defaults; ``"tuned"``, those with `tuned_settings` in their place.
+
+        Raises
+        ------
+        ValueError
+            For a profile that is not one of `PROFILES`.
+        """
+        if profile not in PROFILES:
+            raise ValueError(f"profile must be one of {list(PROFILES)}, got {profile!r}")
+        changes = self.tuned_settings if profile == "tuned" else {}
+        return self.settings_space.point(changes, owner=self.name)
 
     def available(self) -> bool:
         """True when the engine package is installed (it is not imported)."""
@@ -398,20 +431,26 @@ class Engine(ABC):
         friction: str | None = None,
         profile: str = "tuned",
         record_every: int = 1,
+        settings: Mapping[str, Any] | None = None,
     ) -> RunSpec:
         """The validated arguments of one run: what `simulate` and `start` hand to `_start`.
 
         Parameters are those of `simulate`; ``friction=None`` is `default_friction`, x0,
         v0 left out are relative rest on the plate at t = 0, and ``t_end=None`` is a run
-        without a horizon (`start`: ``spec.t_end`` is ``inf``).
+        without a horizon (`start`: ``spec.t_end`` is ``inf``). ``spec.settings`` is the
+        built-in profile's point (`profile_settings`) or, where ``settings`` is given, the
+        defaults with ``settings`` in their place.
 
         Raises
         ------
         ValueError
             For arguments out of range (named, with the expected and actual value): a
             scenario that is not a `Scenario`, t_end not a finite time > 0, dt outside
-            (0, `max_dt`], a friction mode the engine does not have, an unknown profile,
-            record_every not an integer >= 1, a non-finite x0 or v0.
+            (0, `max_dt`], a friction mode the engine does not have, an unknown profile
+            (or, with ``settings``, a built-in profile's name or a name that is not a
+            file-safe word: `check_profile_name`), a setting the engine does not declare
+            or a value out of its range, record_every not an integer >= 1, a non-finite
+            x0 or v0.
         """
         if friction is None:
             friction = self.default_friction
@@ -432,12 +471,17 @@ class Engine(ABC):
                 f"friction must be one of {list(self.capabilities.friction_modes)} for "
                 f"{self.name}, got {friction!r}"
             )
-        if profile not in PROFILES:
-            raise ValueError(f"profile must be one of {list(PROFILES)}, got {profile!r}")
+        if settings is None:
+            point = self.profile_settings(profile)
+        else:
+            check_profile_name(profile)
+            point = self.settings_space.point(settings, owner=self.name)
         if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
             raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
         x, v = scenario.initial_state(x0, v0)
-        return RunSpec(scenario, float(t_end), float(dt), x, v, friction, profile, record_every)
+        return RunSpec(
+            scenario, float(t_end), float(dt), x, v, friction, profile, record_every, point
+        )
 
     def start(
         self,
@@ -449,6 +493,7 @@ class Engine(ABC):
         friction: str | None = None,
         profile: str = "tuned",
         record_every: int = 1,
+        settings: Mapping[str, Any] | None = None,
     ) -> Run:
         """Start a resumable run of the engine on ``scenario`` at t = 0 with step ``dt``.
 
@@ -484,6 +529,7 @@ class Engine(ABC):
             friction=friction,
             profile=profile,
             record_every=record_every,
+            settings=settings,
         )
         return Run(self, spec)
 
@@ -498,6 +544,7 @@ class Engine(ABC):
         friction: str | None = None,
         profile: str = "tuned",
         record_every: int = 1,
+        settings: Mapping[str, Any] | None = None,
     ) -> Trajectory:
         """Run the engine on ``scenario`` from t = 0 to ``t_end`` with step ``dt``.
 
@@ -514,10 +561,14 @@ class Engine(ABC):
             Initial block position and velocity; by default relative rest at x_b(0).
         friction : str, optional
             One of ``capabilities.friction_modes``; by default `default_friction`.
-        profile : {"default", "tuned"}
-            The engine's defaults, or the best settings found.
+        profile : str
+            ``"default"`` (the engine's defaults) or ``"tuned"`` (the best settings
+            found); with ``settings``, the name of the caller's settings.
         record_every : int
             Keep every n-th step (>= 1).
+        settings : mapping, optional
+            A point of `settings_space`: the settings named here, the defaults for the
+            rest (unknown names and out-of-range values are a `ValueError`).
 
         Returns
         -------
@@ -540,6 +591,7 @@ class Engine(ABC):
             friction=friction,
             profile=profile,
             record_every=record_every,
+            settings=settings,
         )
         with Run(self, spec) as run:
             return run.advance(spec.t_end)
@@ -557,6 +609,7 @@ class Engine(ABC):
         dt: float,
         friction: str | None = None,
         profile: str = "tuned",
+        settings: Mapping[str, Any] | None = None,
     ) -> float:
         """Steps per second of the bare engine on this adapter's model, for the benchmark.
 
@@ -572,7 +625,9 @@ class Engine(ABC):
         """
         if not self.has_bare_benchmark:
             raise NotImplementedError(f"{self.name} has no bare benchmark")
-        spec = self.run_spec(scenario, t_end=t_end, dt=dt, friction=friction, profile=profile)
+        spec = self.run_spec(
+            scenario, t_end=t_end, dt=dt, friction=friction, profile=profile, settings=settings
+        )
         with self._bare_loop(spec) as loop:
             start = time.perf_counter()
             loop()
@@ -713,6 +768,31 @@ def _installed_version(distribution: str) -> str:
         return importlib.metadata.version(distribution)
     except importlib.metadata.PackageNotFoundError:
         return "not installed"
+
+
+def check_profile_name(name: str) -> None:
+    """Check the name of a caller's settings profile: a file-safe word (letters, digits,
+    ``-`` and ``.``, at most `PROFILE_NAME_MAX` characters) that is not a built-in
+    profile's (``"default"``, ``"tuned"``: those are the engine's own points).
+
+    Raises
+    ------
+    ValueError
+        Naming the profile, what it must be and the name.
+    """
+    if name in PROFILES:
+        raise ValueError(
+            f"profile must not be a built-in profile's name {list(PROFILES)} when settings "
+            f"are given (they would be taken for the engine's own), got {name!r}"
+        )
+    if not (
+        isinstance(name, str)
+        and 0 < len(name) <= PROFILE_NAME_MAX
+        and set(name) <= PROFILE_NAME_CHARS
+    ):
+        raise ValueError(
+            f"profile must be 1 to {PROFILE_NAME_MAX} letters, digits, '-' or '.', got {name!r}"
+        )
 
 
 def _check_t_end(t_end: float) -> None:

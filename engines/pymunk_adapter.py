@@ -17,8 +17,9 @@ new velocity against forces evaluated at that position. After a step, the positi
 consistent with the solved velocity (the one the next step's forces act at, and the one
 that tracks the plate exactly during a stick) is ``position + velocity * dt``. The
 ``"tuned"`` profile reports that position and starts the block from ``x0 - v0 * dt`` so
-that it is x0 at t = 0; the ``"default"`` profile does what a new user does -- start at
-``position = x0`` and report ``body.position`` -- which lags one step (measured on the
+that it is x0 at t = 0 (setting ``position_readout = "solved"``); the ``"default"``
+profile does what a new user does -- start at ``position = x0`` and report
+``body.position`` (``"body"``) -- which lags one step (measured on the
 stick-slip case at dt = 1e-5: 4.7e-3 x_s of error against 1.3e-3 x_s, and an apparent
 creep of 1.3e-2 x_s in continuous stick against ~1e-16 x_s). The reported
 velocities are the solved ones: the mean velocities of the step just taken, so the
@@ -43,20 +44,62 @@ import numpy as np
 from reference import Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
+from .settings import Setting, SettingsSpace
 
-__all__ = ["SWITCH_CHECKS", "TUNED_SETTINGS", "PymunkEngine", "PymunkModel", "build_model"]
+__all__ = [
+    "SETTINGS",
+    "SWITCH_CHECKS",
+    "TUNED_SETTINGS",
+    "PymunkEngine",
+    "PymunkModel",
+    "build_model",
+]
 
 #: Block and plate thickness, and the block's width [m]. With an infinite moment and a
 #: flat contact the sizes do not enter the dynamics; 1 cm is a wiper lip's scale.
 BLOCK_SIZE = 1e-2
 
-#: Space settings of the ``"tuned"`` profile (``"default"`` keeps `pymunk.Space()`'s).
-TUNED_SETTINGS: dict[str, float] = {
+#: The settings a pymunk user may change on this model; the defaults are `pymunk.Space()`'s
+#: (Chipmunk keeps 0.1 and (1 - 0.1)^60 in single precision: the values read back).
+SETTINGS = SettingsSpace(
+    Setting("iterations", 10, "solver passes per step over the contact", low=1, high=200),
+    Setting(
+        "collision_slop",
+        0.10000000149011612,
+        "overlap allowed before the position bias pushes shapes apart",
+        unit="m",
+        low=1e-12,
+        high=1.0,
+        log=True,
+    ),
+    Setting(
+        "collision_bias",
+        0.0017970074436457143,
+        "fraction of an overlap left after one second of correction",
+        low=1e-9,
+        high=1.0,
+        log=True,
+    ),
+    Setting(
+        "position_readout",
+        "body",
+        "the position reported after a step: 'body' "
+        "(body.position, one step behind the solved velocity) or 'solved' "
+        "(position + velocity dt, where the next step's forces act)",
+        choices=("body", "solved"),
+    ),
+)
+
+#: The ``"tuned"`` profile's changes to `SETTINGS`' defaults.
+TUNED_SETTINGS: dict[str, float | str] = {
     # The default slop (0.1, pixel scale) lets shapes overlap by 10 cm -- ten block sizes
     # -- before the position bias acts; 1e-9 m is far below any length of the problem
     # (x_s ~ 2 mm). Measured: no effect on these runs (the block never sinks), but with
     # the default a penetration up to 10 cm would go uncorrected.
     "collision_slop": 1e-9,
+    # The position consistent with the solved velocity (module docstring): 1.3e-3 x_s of
+    # error on the stick-slip case at dt = 1e-5 against 4.7e-3, creep ~1e-16 against 1.3e-2.
+    "position_readout": "solved",
     # Not changed, measured: iterations 1, 10 (default) and 20, and SolverMode.AUTO give
     # the same trajectories (one persistent, warm-started contact); AUTO is slower.
 }
@@ -84,14 +127,14 @@ class PymunkModel:
 
 def _lead(spec: RunSpec) -> float:
     """How far ahead of ``body.position`` the reported position is read, in seconds of
-    velocity: dt for the consistent position (``"tuned"``), 0 for the raw one."""
-    return spec.dt if spec.profile == "tuned" else 0.0
+    velocity: dt for the solved position, 0 for ``body.position``."""
+    return spec.dt if spec.settings["position_readout"] == "solved" else 0.0
 
 
 def build_model(spec: RunSpec) -> PymunkModel:
     """The plate, block and spring of ``spec.scenario`` in a fresh space.
 
-    The space has the settings of ``spec.profile``, the block the state of the run's
+    The space has ``spec.settings``, the block the state of the run's
     start and the coefficient of ``spec.friction`` (the one a switch starts with); the
     plate's velocity is left for the stepping loop to set before each step.
     """
@@ -99,9 +142,9 @@ def build_model(spec: RunSpec) -> PymunkModel:
 
     scenario = spec.scenario
     space = pymunk.Space()
-    if spec.profile == "tuned":
-        for key, value in TUNED_SETTINGS.items():
-            setattr(space, key, value)
+    space.iterations = spec.settings["iterations"]
+    space.collision_slop = spec.settings["collision_slop"]
+    space.collision_bias = spec.settings["collision_bias"]
     space.gravity = (0.0, -scenario.gravity)
 
     h = BLOCK_SIZE
@@ -173,6 +216,8 @@ class PymunkEngine(Engine):
     name = "pymunk"
     package = "pymunk"
     distribution = "pymunk"
+    settings_space = SETTINGS
+    tuned_settings = TUNED_SETTINGS
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static", "switch"),
@@ -312,6 +357,7 @@ class _PymunkStepper(Stepper):
             "iterations": space.iterations,
             "collision_slop": space.collision_slop,
             "collision_bias": space.collision_bias,
+            "position_readout": spec.settings["position_readout"],
         }
         if self.rule is not None:
             meta["coefficient_switches"] = self.switches

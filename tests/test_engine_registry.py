@@ -201,6 +201,59 @@ def test_chunked_run_is_the_one_shot_run(
     _assert_same_run(_plain(runs, name, mode, profile), _chunked(name, mode, profile))
 
 
+@pytest.mark.parametrize(("name", "mode", "profile"), CASES)
+def test_declared_points_reproduce_the_profiles(
+    runs: dict[tuple[str, str, str], Trajectory], name: str, mode: str, profile: str
+) -> None:
+    """A caller's profile holding a built-in profile's point (the declared defaults, or
+    those with the tuned changes) is that profile's run, bit for bit, meta included: the
+    adapter builds its engine from ``spec.settings`` alone (contract rule 18)."""
+    engine = _engine(name)
+    point = engine.profile_settings(profile)
+    assert list(point) == list(engine.settings_space)
+    same = _run(name, mode, "declared", settings=point)
+    plain = _plain(runs, name, mode, profile)
+    _assert_same_run(plain, same)
+    assert same.run.profile == "declared"
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_settings_space_is_declared(name: str) -> None:
+    """Every declared setting says what it means and takes, its default is in its range,
+    and the tuned changes are declared settings at values they take, each one a change."""
+    engine = engines.get(name)
+    space = engine.settings_space
+    assert len(space) >= 1, f"{name} declares no settings"
+    for setting in space.values():
+        assert setting.meaning and setting.takes
+        assert setting.check(setting.default) == setting.default
+    for key, value in engine.tuned_settings.items():
+        assert key in space, key
+        assert space[key].check(value) == value
+        assert value != space[key].default, f"{key}: a tuned 'change' to its default"
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_bad_settings_are_value_errors(name: str) -> None:
+    """An unknown setting, a value out of range or of another type, and a caller's profile
+    named like a built-in one are `ValueError`s that name the setting and the value."""
+    engine = engines.get(name)
+    kwargs = {"t_end": T_END, "dt": DT}
+    with pytest.raises(ValueError, match=rf"setting nosuch is not a setting of {name}"):
+        engine.run_spec(SCENARIO, profile="mine", settings={"nosuch": 1}, **kwargs)
+    setting = next(iter(engine.settings_space.values()))
+    wrong = "text" if setting.kind is not str else 1.5
+    with pytest.raises(ValueError, match=rf"setting {setting.name} must be .*, got {wrong!r}"):
+        engine.run_spec(SCENARIO, profile="mine", settings={setting.name: wrong}, **kwargs)
+    if setting.high is not None:
+        high = setting.high * 2 + 1
+        with pytest.raises(ValueError, match=rf"setting {setting.name} must be .* in \["):
+            engine.run_spec(SCENARIO, profile="mine", settings={setting.name: high}, **kwargs)
+    for profile in ("tuned", "my profile", ""):
+        with pytest.raises(ValueError, match="^profile must"):
+            engine.run_spec(SCENARIO, profile=profile, settings={}, **kwargs)
+
+
 @pytest.mark.parametrize("name", list(REGISTRY))
 def test_chunked_thinned_run_is_the_one_shot_run(name: str) -> None:
     """The same with every 3rd step kept, chunks ending off the record grid (the run
