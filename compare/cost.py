@@ -256,7 +256,9 @@ def run_seconds(run: EngineRun, t_end: float) -> float:
 
 def _run_seconds(run: EngineRun, t_end: NDArray[np.float64]) -> NDArray[np.float64]:
     """`run_seconds` of ``run`` for each of the horizons ``t_end``."""
-    start, key = START_SECONDS.get(run.variant, 0.0), (run.variant, run.friction, run.profile)
+    # a user's profile is costed as the tuned one (its settings were never measured)
+    profile = run.profile if run.profile in PROFILES else "tuned"
+    start, key = START_SECONDS.get(run.variant, 0.0), (run.variant, run.friction, profile)
     if run.variant in ADAPTIVE:
         return start + t_end * SECONDS_PER_SIMULATED_SECOND[key]
     rate = STEPS_PER_SECOND.get(key, UNMEASURED_STEPS_PER_SECOND)
@@ -332,7 +334,9 @@ def suite_runs(suite: Suite, engines: Sequence[str] | None = None) -> list[tuple
         For an unknown or uninstalled engine (``field = "engines"``).
     """
     chosen = installed_engines(engines)
-    return [(job, spec.t_end) for spec in suite.scenarios for job in plan(spec, chosen)]
+    return [
+        (job, spec.t_end) for spec in suite.scenarios for job in plan(spec, chosen, suite.settings)
+    ]
 
 
 @dataclass(frozen=True)

@@ -12,16 +12,24 @@ problem is an `InputError` whose ``field`` names the argument (``engines``, ``fr
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine, Run, get
+from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine, Run, SettingValue, get
 from reference import RunInfo, Scenario, Trajectory
 
 from .files import InputError
 
-__all__ = ["EngineRun", "expand", "headline", "installed_engines", "no_repeats", "seconds"]
+__all__ = [
+    "EngineRun",
+    "SettingsProfile",
+    "expand",
+    "headline",
+    "installed_engines",
+    "no_repeats",
+    "seconds",
+]
 
 
 @dataclass(frozen=True)
@@ -35,15 +43,27 @@ class EngineRun:
     friction : str
         The friction mode, one of the variant's ``capabilities.friction_modes``.
     profile : str
-        ``"default"`` (what a new user of the engine gets) or ``"tuned"``.
+        ``"default"`` (what a new user of the engine gets), ``"tuned"``, or the name of
+        a user's settings (a settings file's, a tune trial's).
     dt : float
         The engine step [s].
+    settings : tuple of (name, value) pairs, optional
+        The user's settings of a profile of their own (the engine's defaults for the rest);
+        None for a built-in profile. Not part of the run's identity: one name, one point.
     """
 
     variant: str
     friction: str
     profile: str = "tuned"
     dt: float = 1e-5
+    settings: tuple[tuple[str, SettingValue], ...] | None = field(
+        default=None, repr=False, compare=False
+    )
+
+    @property
+    def settings_point(self) -> dict[str, SettingValue] | None:
+        """`settings` as the ``settings=`` of `engines.Engine.simulate` (None: the profile's)."""
+        return None if self.settings is None else dict(self.settings)
 
     @classmethod
     def of(cls, run: RunInfo) -> EngineRun:
@@ -93,6 +113,7 @@ class EngineRun:
                 dt=self.dt,
                 friction=self.friction,
                 profile=self.profile,
+                settings=self.settings_point,
             )
         except ValueError as exc:
             raise InputError(str(exc), field=str(exc).split(" ", 1)[0]) from None
@@ -100,7 +121,13 @@ class EngineRun:
     def start(self, scenario: Scenario, *, x0: float | None = None, v0: float | None = None) -> Run:
         """Start a resumable run of the engine on ``scenario`` at t = 0 (`engines.Engine.start`)."""
         return self.engine.start(
-            scenario, dt=self.dt, x0=x0, v0=v0, friction=self.friction, profile=self.profile
+            scenario,
+            dt=self.dt,
+            x0=x0,
+            v0=v0,
+            friction=self.friction,
+            profile=self.profile,
+            settings=self.settings_point,
         )
 
     def simulate(
@@ -120,7 +147,45 @@ class EngineRun:
             v0=v0,
             friction=self.friction,
             profile=self.profile,
+            settings=self.settings_point,
         )
+
+
+@dataclass(frozen=True)
+class SettingsProfile:
+    """A user's profile of settings per engine variant (`compare.settings_file` reads
+    one from a settings file).
+
+    Attributes
+    ----------
+    name : str
+        The profile's name (the file's stem), beside ``"default"`` and ``"tuned"``.
+    source : str
+        Where it came from (the path), for messages.
+    settings : mapping
+        Per variant, the settings the file gives (checked against the declared space).
+    dts : mapping
+        Per variant, the step [s] the file gives, where it gives one.
+    """
+
+    name: str
+    source: str
+    settings: Mapping[str, Mapping[str, SettingValue]]
+    dts: Mapping[str, float]
+
+    def runs(self, variant: str, frictions: Sequence[str], dts: Sequence[float]) -> list[EngineRun]:
+        """The runs of this profile on ``variant`` in each of ``frictions``: at the
+        file's step where it gives one, else at each of ``dts``; none for a variant the
+        file does not name."""
+        if variant not in self.settings:
+            return []
+        point = tuple(self.settings[variant].items())
+        steps = [self.dts[variant]] if variant in self.dts else list(dts)
+        return [
+            EngineRun(variant, friction, self.name, dt, settings=point)
+            for friction in frictions
+            for dt in steps
+        ]
 
 
 def seconds(value: float) -> str:
@@ -190,6 +255,7 @@ def expand(
     frictions: Sequence[str] | Literal["all", "default"] = "all",
     profiles: Sequence[str] = PROFILES,
     dts: Sequence[float],
+    settings: Sequence[SettingsProfile] = (),
 ) -> tuple[list[EngineRun], list[tuple[str, str]]]:
     """Every run of ``variants`` x friction modes x ``profiles`` x ``dts``.
 
@@ -202,9 +268,14 @@ def expand(
         variant; ``"default"``: each variant's `Engine.default_friction` (native, else the
         emulated switch).
     profiles : sequence of str
-        Profiles, run in the order of `engines.PROFILES`.
+        Profiles: built-in ones, run in the order of `engines.PROFILES`, and names of
+        ``settings`` (the user's profiles run only where named here or ``profiles`` is
+        all the built-in ones).
     dts : sequence of float
         Steps [s], in the order given.
+    settings : sequence of SettingsProfile
+        The user's profiles, run after the built-in ones on the variants they name (at
+        their own dt where they give one).
 
     Returns
     -------
@@ -217,12 +288,15 @@ def expand(
     ------
     InputError
         For a profile or friction mode that no engine has (``field`` ``"profile"`` or
-        ``"friction"``), or a variant or step given twice (``"engines"``, ``"dt"``: each
-        run would be made twice).
+        ``"friction"``), or a variant, step or profile given twice (``"engines"``,
+        ``"dt"``, ``"settings"``: each run would be made twice).
     """
     no_repeats(variants, "engines")
     no_repeats(dts, "dt")
-    _known(profiles, PROFILES, "profile")
+    no_repeats([p.name for p in settings], "settings")
+    _known(profiles, (*PROFILES, *(p.name for p in settings)), "profile")
+    everything = set(PROFILES) <= set(profiles)
+    own = [p for p in settings if everything or p.name in profiles]
     if not isinstance(frictions, str):
         _known(frictions, FRICTION_MODES, "friction")
     runs: list[EngineRun] = []
@@ -240,6 +314,9 @@ def expand(
         for friction in (m for m in modes if m in wanted):
             for profile in (p for p in PROFILES if p in profiles):
                 runs.extend(EngineRun(variant, friction, profile, dt) for dt in dts)
+        wanted_here = [m for m in modes if m in wanted]
+        for mine in own:
+            runs.extend(mine.runs(variant, wanted_here, dts))
     return runs, skipped
 
 

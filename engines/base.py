@@ -98,7 +98,7 @@ class RunSpec:
     friction: str
     profile: str
     record_every: int
-    settings: Mapping[str, SettingValue] = field(default_factory=dict)
+    settings: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def steps(self) -> int:

@@ -101,7 +101,7 @@ class Setting:
             ok = math.isfinite(value) and self.low <= value <= self.high
         if not ok:
             raise ValueError(f"setting {self.name} must be {self.takes}, got {value!r}")
-        return kind(value)  # type: ignore[no-any-return]
+        return kind(value)
 
 
 class SettingsSpace(Mapping[str, Setting]):

@@ -25,6 +25,7 @@ import typer
 from typer._click.exceptions import NoArgsIsHelpError, UsageError
 from typer.core import TyperGroup
 
+from engines import get
 from reference import REFERENCE, Solution, solve
 from reference.scenario import WIPER
 
@@ -53,6 +54,7 @@ from ..files import (
     remove_outputs,
     writing,
 )
+from ..settings_file import load_settings
 from ..suite import figures, report
 from ..suite.decision import check_tolerance
 from ..suite.recording import write_recording
@@ -74,6 +76,7 @@ from .render import (
     print_atlas,
     print_decision,
     print_events,
+    print_settings,
 )
 
 __all__ = ["app", "bench_app"]
@@ -177,6 +180,7 @@ FLAGS = {
     "resume": "--resume",
     "out": "--out",
     "tolerance": "--tolerance",
+    "settings": "--settings",
 }
 
 
@@ -214,9 +218,11 @@ def _run(
     tolerance: str | None,
     force: bool,
     no_limit: bool,
+    settings: list[Path] | None = None,
 ) -> None:
     """Run ``suite`` into ``out`` on Dask (``workers`` local processes, or the cluster of
-    ``scheduler``), print the ranking, and exit with the right status.
+    ``scheduler``), print the ranking, and exit with the right status. ``settings`` are
+    settings files whose profiles join the suite's (`compare.settings_file`).
 
     Refused before anything is written (exit 2, one line): ``--engines`` that names no
     engine or one twice, a plan of no engine run, and -- unless ``no_limit`` -- an estimated
@@ -230,7 +236,11 @@ def _run(
             _fail(f"--engines must name at least one engine variant, got {engines!r}")
         no_repeats(names or (), "engines")
         chosen = installed_engines(names)
-        planned = [(spec, job) for spec in suite.scenarios for job in plan(spec, chosen)]
+        suite = suite.with_settings([load_settings(path) for path in settings or ()])
+        _note_settings_not_run(suite, chosen)
+        planned = [
+            (spec, job) for spec in suite.scenarios for job in plan(spec, chosen, suite.settings)
+        ]
         if not planned:
             _fail(f"--engines: no scenario of {suite.source} runs any of {list(chosen)} "
                   "(its engines, frictions and profiles filters leave no run)")  # fmt: skip
@@ -266,6 +276,15 @@ def _run(
             typer.echo(f"threshold exceeded: {line}", err=True)
         if broken:
             raise typer.Exit(EXIT_THRESHOLD)
+
+
+def _note_settings_not_run(suite: Suite, chosen: Sequence[str]) -> None:
+    """One note per settings profile's variant that is not among the engines run."""
+    for profile in suite.settings:
+        for variant in profile.settings:
+            if variant not in chosen:
+                _note(f"settings {profile.source}: [{variant}] is not run (not among the "
+                      f"engines: name it in --engines)")  # fmt: skip
 
 
 def _estimate(runs: int, seconds: float, workers: int | None) -> str:
@@ -365,6 +384,15 @@ CompareEnginesOpt = Annotated[
         help="Comma-separated engine variants (default: every installed one but "
         + ", ".join(LEFT_OUT_OF_COMPARE)
         + ", the costliest by far; name one here to run it).",
+    ),
+]
+SettingsOpt = Annotated[
+    list[Path] | None,
+    typer.Option(
+        "--settings",
+        help="Settings file (TOML, one [ENGINE] table of settings and an optional dt): "
+        "its runs are one more profile, named after the file; repeatable. 'stickslip "
+        "settings ENGINE' lists an engine's settings; 'stickslip tune' writes best.toml.",
     ),
 ]
 FailOnOpt = Annotated[
@@ -495,6 +523,7 @@ def suite_command(
     scheduler: SchedulerOpt = None,
     tolerance: ToleranceOpt = None,
     no_limit: NoLimitOpt = False,
+    settings: SettingsOpt = None,
 ) -> None:
     """Run every scenario of a suite on the engines; write results, report, recordings."""
     try:
@@ -502,7 +531,7 @@ def suite_command(
     except InputError as exc:
         _fail_input(exc)
     _run(chosen, engines, out, fail_on, workers=workers, scheduler=scheduler,
-         tolerance=tolerance, force=force, no_limit=no_limit)  # fmt: skip
+         tolerance=tolerance, force=force, no_limit=no_limit, settings=settings)  # fmt: skip
 
 
 @app.command("compare", short_help="Every engine on one scenario, side by side.")
@@ -532,6 +561,7 @@ def compare_command(
     scheduler: SchedulerOpt = None,
     tolerance: ToleranceOpt = None,
     no_limit: NoLimitOpt = False,
+    settings: SettingsOpt = None,
 ) -> None:
     """Every engine on one scenario, side by side: the same outputs as the suite.
 
@@ -547,7 +577,7 @@ def compare_command(
     suite = _one_scenario("compare", fields)
     engines = _compare_engines(engines, suite)
     _run(suite, engines, out, fail_on, workers=workers, scheduler=scheduler,
-         tolerance=tolerance, force=force, no_limit=no_limit)  # fmt: skip
+         tolerance=tolerance, force=force, no_limit=no_limit, settings=settings)  # fmt: skip
 
 
 def _fields(**values: Any) -> dict[str, Any]:
@@ -849,6 +879,21 @@ def sweep_command(
 def _note(line: str) -> None:
     """A line for the person running the sweep (`run_sweep`'s ``note``)."""
     typer.echo(f"note: {line}", err=True)
+
+
+@app.command("settings", short_help="An engine's settings, as a settings file to edit.")
+def settings_command(
+    engine: Annotated[str, typer.Argument(help="Engine variant, e.g. mujoco-joint.")],
+) -> None:
+    """The settings of ENGINE a settings file (--settings) may set, printed as a settings
+    file at the defaults (what a new user of the engine gets): each under a comment of its
+    type and range, meaning and tuned value. 'stickslip settings pymunk > mine.toml', edit,
+    then 'stickslip compare ... --settings mine.toml'."""
+    try:
+        chosen = get(engine)
+    except ValueError as exc:
+        _fail(f"ENGINE: {exc}")
+    print_settings(chosen)
 
 
 @app.command("view", short_help="Open a recording in the rerun viewer.")

@@ -7,6 +7,7 @@ what a finished run returned; nothing here computes a result.
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from typing import Any
 
@@ -25,11 +26,13 @@ from rich.progress import Progress as RichBar
 from rich.table import Table
 from rich.text import Text
 
+from engines import Engine
 from reference import Event
 from reference.maps import REGION_NAMES, region
 
 from ..atlas.sweep import Task
 from ..engine_runs import EngineRun, seconds
+from ..settings_file import toml_value
 from ..suite import decision
 from ..suite.suite_file import SuiteScenario
 
@@ -42,6 +45,7 @@ __all__ = [
     "print_atlas",
     "print_decision",
     "print_events",
+    "print_settings",
 ]
 
 out_console = Console()
@@ -236,3 +240,24 @@ def _span(values: list[float], spec: str = ".3f") -> str:
     """``[low, high]`` as ``low-high`` (one number when they are equal)."""
     low, high = (format(v, spec) for v in values)
     return low if low == high else f"{low}-{high}"
+
+
+def print_settings(engine: Engine) -> None:
+    """The declared settings of ``engine`` as a settings file to start from: its table
+    with every setting at its default, each under a comment of what it takes, means and
+    the tuned profile's value where that differs (plain text: ``> mine.toml`` keeps it)."""
+    tuned = engine.profile_settings("tuned")
+    lines = [
+        f"# {engine.name}'s settings: what a new user gets (change what you need, delete",
+        "# the rest); the tuned profile's value where it differs. Run it with",
+        f"# stickslip compare ... --engines {engine.name} --settings FILE.toml",
+        f"[{engine.name}]",
+        "# dt: optional, this profile's step [s] (else the run's --dt)",
+    ]
+    for name, setting in engine.settings_space.items():
+        note = f"{name}: {setting.takes}. {setting.meaning[:1].upper()}{setting.meaning[1:]}."
+        if tuned[name] != setting.default:
+            note += f" Tuned: {toml_value(tuned[name])}."
+        lines += textwrap.wrap(note, width=88, initial_indent="# ", subsequent_indent="#   ")
+        lines.append(f"{name} = {toml_value(setting.default)}")
+    out_console.print("\n".join(lines), markup=False, highlight=False, soft_wrap=True)

@@ -45,7 +45,7 @@ from reference import RunInfo, Solution, Trajectory, solve
 from reference.maps import region
 
 from ..cluster import Call, as_finished, check_workers, dask_client
-from ..engine_runs import EngineRun, expand, installed_engines
+from ..engine_runs import EngineRun, SettingsProfile, expand, installed_engines
 from ..files import (
     atomic_write,
     check_free_to_record,
@@ -148,14 +148,18 @@ class ResultsFile:
         return pd.DataFrame(self.rows)
 
 
-def plan(spec: SuiteScenario, engines: Sequence[str]) -> list[EngineRun]:
-    """Every run of ``spec`` on ``engines``, after the scenario's own filters."""
+def plan(
+    spec: SuiteScenario, engines: Sequence[str], settings: Sequence[SettingsProfile] = ()
+) -> list[EngineRun]:
+    """Every run of ``spec`` on ``engines``, after the scenario's own filters, in the
+    built-in profiles and the user's ``settings`` profiles."""
     variants = [v for v in engines if spec.engines is None or v in spec.engines]
     runs, _ = expand(
         variants,
         frictions="all" if spec.frictions is None else spec.frictions,
         profiles=spec.profiles or PROFILES,
         dts=spec.dts,
+        settings=settings,
     )
     return runs
 
@@ -231,7 +235,7 @@ def run_suite(
         check_tolerance(tolerance)
     chosen = installed_engines(engines)
     outputs = Outputs.for_suite(suite, out_dir)
-    plans = [(spec, plan(spec, chosen)) for spec in suite.scenarios]
+    plans = [(spec, plan(spec, chosen, suite.settings)) for spec in suite.scenarios]
     for spec, jobs in plans:
         for job in jobs:
             job.validate(spec.scenario)

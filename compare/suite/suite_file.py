@@ -18,6 +18,7 @@ neither, is an error. The block, spring and load -- ``mass`` m [kg], ``stiffness
 paper's wiper blade (section 5: 4.7e-4 kg, 200 N/m, 0.6, 0.7 N)::
 
     name = "mine"
+    settings = ["my-gripper.toml"]   # optional: settings files, each a profile of its own
 
     [defaults]
     periods = 10          # plate periods simulated
@@ -42,6 +43,10 @@ paper's wiper blade (section 5: 4.7e-4 kg, 200 N/m, 0.6, 0.7 N)::
     load = 1.5            # [N]
     amplitude = 0.01      # [m]
     frequency = 2.0       # [Hz]
+
+``settings`` names settings files (`compare.settings_file`; paths relative to the suite
+file): each runs as a profile named after its file, beside ``default`` and ``tuned``, on
+the engine variants it has tables for; a scenario's ``profiles`` filter may name it.
 
 Every problem is reported as a `SuiteError` naming the file, the scenario and the field.
 
@@ -75,8 +80,8 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -85,7 +90,9 @@ from engines import FRICTION_MODES, PROFILES, REGISTRY
 from reference import Scenario
 from reference.scenario import WIPER
 
+from ..engine_runs import SettingsProfile
 from ..files import InputError, read_toml
+from ..settings_file import load_settings
 
 __all__ = [
     "Suite",
@@ -136,7 +143,7 @@ BLOCK = ("mass", "stiffness", "mu_s", "load")
 SCENARIO_FIELDS = ("name", *ONE_WAY, *OPTIONAL, *DEFAULTS)
 #: The scenario fields that are numbers (``dt`` is a list of them, checked on its own).
 NUMBERS = (*ONE_WAY, "x0", "v0", "periods", "mass", "stiffness", "mu_s", "load")
-TOP_LEVEL = ("name", "description", "defaults", "scenario")
+TOP_LEVEL = ("name", "description", "settings", "defaults", "scenario")
 
 
 class SuiteError(InputError):
@@ -235,12 +242,31 @@ class SuiteScenario:
 
 @dataclass(frozen=True)
 class Suite:
-    """A named, ordered collection of scenarios and the file it came from."""
+    """A named, ordered collection of scenarios, the file it came from, and the user's
+    settings profiles its runs take besides the built-in ones."""
 
     name: str
     description: str
     scenarios: tuple[SuiteScenario, ...]
     source: str
+    settings: tuple[SettingsProfile, ...] = ()
+
+    def with_settings(self, profiles: Sequence[SettingsProfile]) -> Suite:
+        """This suite with the user's ``profiles`` too (e.g. ``--settings`` files).
+
+        Raises
+        ------
+        SuiteError
+            (``field = "settings"``) For a profile whose name the suite's, or another of
+            ``profiles``, has (two points under one name).
+        """
+        names = [p.name for p in (*self.settings, *profiles)]
+        twice = next((n for n in names if names.count(n) > 1), None)
+        if twice is not None:
+            raise SuiteError(
+                f"two settings files name the profile {twice!r} (rename one)", field="settings"
+            )
+        return replace(self, settings=(*self.settings, *profiles))
 
 
 def default_suite_path() -> Path:
@@ -283,6 +309,8 @@ def parse_suite(data: Mapping[str, Any], *, source: str) -> Suite:
     _reject_unknown(data, TOP_LEVEL, _At(f"{source}: top level"))
     name = _string(data.get("name", Path(source).stem), top, "name")
     description = _string(data.get("description", ""), top, "description")
+    settings = _settings_files(data.get("settings", []), Path(source).parent, top)
+    profiles = (*PROFILES, *(p.name for p in settings))
     defaults = data.get("defaults", {})
     if not isinstance(defaults, dict):
         raise top.error(f"[defaults] must be a table, got {defaults!r}")
@@ -295,13 +323,28 @@ def parse_suite(data: Mapping[str, Any], *, source: str) -> Suite:
         label = f"{source}: scenario #{i}"
         if isinstance(table.get("name"), str):
             label += f" {table['name']!r}"
-        scenarios.append(_scenario({**DEFAULTS, **defaults, **table}, _At(label)))
+        scenarios.append(_scenario({**DEFAULTS, **defaults, **table}, _At(label), profiles))
     seen: set[str] = set()
     for sc in scenarios:
         if sc.name in seen:
             raise top.error(f"scenario name {sc.name!r} is used twice")
         seen.add(sc.name)
-    return Suite(name, description, tuple(scenarios), source)
+    return Suite(name, description, tuple(scenarios), source, settings)
+
+
+def _settings_files(value: Any, folder: Path, at: _At) -> tuple[SettingsProfile, ...]:
+    """The settings files of a suite's ``settings`` (a path or a list of them, relative to
+    the suite file's ``folder``), read and validated; two of one name are refused."""
+    paths = [value] if isinstance(value, str) else value
+    if not isinstance(paths, list) or not all(isinstance(p, str) for p in paths):
+        raise at.field(
+            "settings", f"must be a settings file's path or a list of them, got {value!r}"
+        )
+    profiles = tuple(load_settings(folder / p) for p in paths)
+    try:
+        return Suite("", "", (), "", ()).with_settings(profiles).settings
+    except SuiteError as exc:
+        raise at.error(str(exc), "settings") from None
 
 
 def scenario_suite(name: str, fields: Mapping[str, Any], *, spell: Callable[[str], str]) -> Suite:
@@ -318,7 +361,9 @@ def scenario_suite(name: str, fields: Mapping[str, Any], *, spell: Callable[[str
     return Suite(name, "", (scenario,), "command line")
 
 
-def _scenario(table: Mapping[str, Any], at: _At) -> SuiteScenario:
+def _scenario(
+    table: Mapping[str, Any], at: _At, profiles: tuple[str, ...] = PROFILES
+) -> SuiteScenario:
     _reject_unknown(table, SCENARIO_FIELDS, at)
     if "name" not in table:
         raise at.field("name", "is required")
@@ -350,7 +395,7 @@ def _scenario(table: Mapping[str, Any], at: _At) -> SuiteScenario:
         dts=dts,
         engines=engines,
         frictions=_choices(table["frictions"], FRICTION_MODES, at, "frictions"),
-        profiles=_choices(table["profiles"], PROFILES, at, "profiles"),
+        profiles=_choices(table["profiles"], profiles, at, "profiles"),
     )
 
 
