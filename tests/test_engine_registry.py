@@ -250,7 +250,7 @@ def test_bad_settings_are_value_errors(name: str) -> None:
         with pytest.raises(ValueError, match=rf"setting {setting.name} must be .* in \["):
             engine.run_spec(SCENARIO, profile="mine", settings={setting.name: high}, **kwargs)
     for profile in ("tuned", "my profile", ""):
-        with pytest.raises(ValueError, match="^profile must"):
+        with pytest.raises(ValueError, match=r"^profile must"):
             engine.run_spec(SCENARIO, profile=profile, settings={}, **kwargs)
 
 
