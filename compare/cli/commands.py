@@ -181,6 +181,8 @@ FLAGS = {
     "out": "--out",
     "tolerance": "--tolerance",
     "settings": "--settings",
+    "metric": "--metric",
+    "trials": "--trials",
 }
 
 

@@ -35,10 +35,12 @@ from ..engine_runs import EngineRun, seconds
 from ..settings_file import toml_value
 from ..suite import decision
 from ..suite.suite_file import SuiteScenario
+from ..tune.study import Trial
 
 __all__ = [
     "SuiteBar",
     "SweepBar",
+    "TuneBar",
     "err_console",
     "failure_line",
     "out_console",
@@ -46,6 +48,7 @@ __all__ = [
     "print_decision",
     "print_events",
     "print_settings",
+    "print_tune",
 ]
 
 out_console = Console()
@@ -261,3 +264,67 @@ def print_settings(engine: Engine) -> None:
         lines += textwrap.wrap(note, width=88, initial_indent="# ", subsequent_indent="#   ")
         lines.append(f"{name} = {toml_value(setting.default)}")
     out_console.print("\n".join(lines), markup=False, highlight=False, soft_wrap=True)
+
+
+class TuneBar:
+    """A tune's trials as a rich progress bar on stderr, with the best error so far; a
+    failed trial is one line under it."""
+
+    def __init__(self, metric: str) -> None:
+        self.bar = _progress_bar("{task.description}")
+        self.task = self.bar.add_task("tune trials", total=None)
+        self.metric, self.best = metric, float("inf")
+
+    def __enter__(self) -> TuneBar:
+        self.bar.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.bar.stop()
+
+    def told(self, trial: Trial, done: int, budget: int) -> None:
+        if trial.status == "ok":
+            self.best = min(self.best, trial.error)
+        else:
+            line = f"[yellow]failed[/] trial {trial.number}: {escape(trial.message)}"
+            self.bar.console.print(line, no_wrap=True, overflow="ellipsis", crop=True)
+        best = f" (best {self.metric} {self.best:.3g})" if self.best < float("inf") else ""
+        self.bar.update(self.task, total=budget, completed=done,
+                        description=f"tune trials{best}")  # fmt: skip
+
+
+def print_tune(summary: dict[str, Any], defaults: dict[str, Any], files: Sequence[str]) -> None:
+    """A finished tune: the chosen trial against the tuned profile, and the front (each
+    trial's settings as its changes to the engine's ``defaults``)."""
+    best, metric = summary["best"], summary["metric"]
+    met = "within" if summary["met"] else "none of the trials met"
+    out_console.print(
+        f"{summary['trials']} trials ({summary['failed']} failed) of {summary['variant']} · "
+        f"{summary['friction']}; best.toml: trial {best['number']}, {metric} "
+        f"{best['error']:.4g} at {best['cost']:.4g} s per simulated second, dt "
+        f"{best['dt']:.4g} s ({met} the tolerance {summary['tolerance']:g})",
+        markup=False, highlight=False, soft_wrap=True,
+    )  # fmt: skip
+    tuned = summary["tuned_error_at_best_dt"]
+    verdict = "at most" if summary["best_beats_tuned"] else "ABOVE"
+    out_console.print(
+        f"the built-in tuned profile at the same dt: {metric} {tuned:.4g}; best.toml is "
+        f"{verdict} its error",
+        markup=False, highlight=False, soft_wrap=True,
+    )  # fmt: skip
+    table = Table(title="the front: no trial is both cheaper and more accurate",
+                  box=box.SIMPLE_HEAD)  # fmt: skip
+    for column in ("trial", "dt [s]", metric, "cost [s/s]"):
+        table.add_column(column, justify="right", no_wrap=True)
+    table.add_column("settings changed from the defaults", overflow="fold")
+    for row in summary["front"]:
+        changed = [f"{k} = {_short(row[k])}" for k in defaults if row[k] != defaults[k]]
+        label = f"{row['number']} ({row['profile']})" if row["profile"] else str(row["number"])
+        table.add_row(label, f"{row['dt']:.3g}", f"{row['error']:.3g}", f"{row['cost']:.3g}",
+                      ", ".join(changed) or "none")  # fmt: skip
+    out_console.print(table)
+    out_console.print("\n".join(files), markup=False, highlight=False)
+
+
+def _short(value: Any) -> str:
+    return f"{value:.3g}" if isinstance(value, float) else str(value)

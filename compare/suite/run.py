@@ -302,7 +302,8 @@ class _ScenarioRuns:
         sol: Solution | None = None
         error = ""
         try:
-            sol = solve(spec.scenario, horizon(spec), x0=spec.x0_si, v0=spec.v0_si)
+            end = horizon(spec, [job.dt for job in jobs])
+            sol = solve(spec.scenario, end, x0=spec.x0_si, v0=spec.v0_si)
         except Exception as exc:  # the reference's failure is this scenario's, not the suite's
             error = f"exact reference failed: {type(exc).__name__}: {exc}"
         columns = _scenario_columns(suite, spec, time.perf_counter() - start)
@@ -511,9 +512,10 @@ def task_cost(spec: SuiteScenario, job: EngineRun) -> float:
         return math.inf
 
 
-def horizon(spec: SuiteScenario) -> float:
-    """The latest time an engine run of ``spec`` reaches: its last step may end past t_end."""
-    return max(math.ceil(spec.t_end / dt - 1e-9) * dt for dt in spec.dts)
+def horizon(spec: SuiteScenario, dts: Sequence[float] = ()) -> float:
+    """The latest time an engine run of ``spec`` at one of its steps, or of ``dts`` (a
+    settings profile's own), reaches: its last step may end past t_end."""
+    return max(math.ceil(spec.t_end / dt - 1e-9) * dt for dt in (*spec.dts, *dts))
 
 
 def time_grid(spec: SuiteScenario) -> np.ndarray:

@@ -102,6 +102,7 @@ __all__ = [
     "load_suite",
     "parse_suite",
     "scenario_suite",
+    "scenario_system",
 ]
 
 #: A scenario name becomes a file name (its recording), so it is kept portable.
@@ -379,9 +380,7 @@ def _scenario(
             f"must be at most {MAX_NAME_LENGTH} characters (it names the recording file, "
             f"and with its temporary file's 46 more it must fit in 255), got {len(name)}",
         )
-    num = {k: _number(table[k], at, k) for k in NUMBERS if table.get(k) is not None}
-    scenario = _system(num, at)
-    _bounded(scenario, num, at)
+    scenario, num = _checked_system(table, at)
     engines = _choices(table["engines"], tuple(REGISTRY), at, "engines")
     dts = _dts(table["dt"], scenario, engines or tuple(REGISTRY), at)
     _duration(num["periods"], scenario, dts, at)
@@ -397,6 +396,26 @@ def _scenario(
         frictions=_choices(table["frictions"], FRICTION_MODES, at, "frictions"),
         profiles=_choices(table["profiles"], profiles, at, "profiles"),
     )
+
+
+def scenario_system(fields: Mapping[str, Any], *, spell: Callable[[str], str]) -> Scenario:
+    """The physical system of a scenario's fields alone (its name, duration and steps
+    aside), checked as in a suite file; a message names the fields by ``spell``.
+
+    Raises
+    ------
+    SuiteError
+        As `load_suite`, for the system's fields.
+    """
+    return _checked_system({**DEFAULTS, **fields}, _At("", spell))[0]
+
+
+def _checked_system(table: Mapping[str, Any], at: _At) -> tuple[Scenario, dict[str, float]]:
+    """The system of a scenario's table, within the module's bounds, and its numbers."""
+    num = {k: _number(table[k], at, k) for k in NUMBERS if table.get(k) is not None}
+    scenario = _system(num, at)
+    _bounded(scenario, num, at)
+    return scenario, num
 
 
 def _system(num: Mapping[str, float], at: _At) -> Scenario:
