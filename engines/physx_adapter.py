@@ -38,12 +38,12 @@ coefficient. ``"switch"`` emulates the paper's law by changing the material's tw
 coefficients together before each step with a predictive check of the force needed to
 stick (`engines.base.explicit_spring_switch`); PhysX applies a material change from the next step.
 
-Profiles: ``"default"`` is SAPIEN's defaults, in particular the TGS solver; ``"tuned"``
-the PGS solver with four velocity iterations (`TUNED_SCENE_SETTINGS`,
-`TUNED_BODY_SETTINGS`). The finding a PhysX user wants: TGS breaks static friction early.
-Measured on the stick-slip case at dt = 1e-5 (native): with TGS the held block lets go
-at 0.875 F_s (16 steps, 0.16 ms, before the reference's slip), 5.2e-2 x_s of error; with PGS it
-holds to 0.9975 F_s and errs 3.0e-3 x_s. A box block (a four-point patch) breaks early
+Settings (`SETTINGS`): the ``"default"`` profile is SAPIEN's defaults, in particular the
+TGS solver; ``"tuned"`` the PGS solver with four velocity iterations (`TUNED_SETTINGS`).
+The finding a PhysX user wants: TGS breaks static friction early. Measured on the
+stick-slip case at dt = 1e-5 (native): with TGS the held block lets go at 0.875 F_s (16
+steps, 0.16 ms, before the reference's slip), 5.2e-2 x_s of error; with PGS it holds to
+0.9975 F_s and errs 3.0e-3 x_s. A box block (a four-point patch) breaks early
 too (see the adapter's tests).
 """
 
@@ -66,11 +66,12 @@ from .base import (
     explicit_spring_switch,
     note_plate_tracking,
 )
+from .settings import Setting, SettingsSpace
 
 __all__ = [
     "BLOCK_SHAPES",
-    "TUNED_BODY_SETTINGS",
-    "TUNED_SCENE_SETTINGS",
+    "SETTINGS",
+    "TUNED_SETTINGS",
     "PhysxEngine",
     "PhysxModel",
     "build_model",
@@ -83,24 +84,74 @@ BLOCK_SIZE = 1e-2
 #: Block shapes: a sphere (one contact point, the registry's) or a box (a 4-point patch).
 BLOCK_SHAPES = ("sphere", "box")
 
-#: Scene settings of the ``"tuned"`` profile over SAPIEN's `PhysxSceneConfig` defaults
-#: (TGS on, PCM on, friction every iteration on, CCD off, bounce threshold 2 m/s).
-#: Measured on the stick-slip case at dt = 1e-5 (native, velocity iterations 4): the
-#: Gauss-Seidel PGS solver holds static friction to 0.9975 F_s and errs 3.0e-3 x_s; TGS
-#: lets go at 0.875 F_s, 5.2e-2 x_s of error, whatever its iterations (velocity 1, 4 and
-#: 16 the same; position 4 and 30: 0.91 and 0.84 F_s). Not changed, measured: PCM off
-#: gives the same trajectory; friction every iteration off is worse with PGS (4.1e-3 x_s).
-TUNED_SCENE_SETTINGS: dict[str, bool] = {"enable_tgs": False}
+#: The settings a SAPIEN user may change on this model: the scene's solver switches
+#: (`PhysxSceneConfig`, read by a system when it is made) and the block's solver passes and
+#: sleep threshold (`PhysxRigidDynamicComponent`). The defaults are SAPIEN's, as a fresh
+#: config and a fresh body read them back (PhysX keeps the threshold in float32).
+SETTINGS = SettingsSpace(
+    Setting(
+        "enable_tgs",
+        True,
+        "PhysX's solver: TGS (temporal Gauss-Seidel, SAPIEN's default) if true, else PGS "
+        "(projected Gauss-Seidel)",
+    ),
+    Setting(
+        "solver_position_iterations",
+        10,
+        "the block's position passes per step (PhysX takes 1 to 255; searched to 64, past "
+        "any effect measured here)",
+        low=1,
+        high=64,
+    ),
+    Setting(
+        "solver_velocity_iterations",
+        1,
+        "the block's velocity passes per step (PhysX takes 0 to 255; searched from 1 to 64, "
+        "past any effect measured here)",
+        low=1,
+        high=64,
+    ),
+    Setting(
+        "enable_pcm",
+        True,
+        "persistent contact manifolds (contacts kept and refreshed across steps) if true",
+    ),
+    Setting(
+        "enable_friction_every_iteration",
+        True,
+        "friction rows solved in every solver pass if true, else only in the last ones",
+    ),
+    Setting(
+        "sleep_threshold",
+        0.004999999888241291,
+        "mass-normalised kinetic energy below which PhysX may put the block to sleep",
+        unit="m^2/s^2",
+        low=0.0,
+        high=1.0,
+    ),
+)
+#: The settings of `SETTINGS` PhysX reads from the scene config, and those of the block.
+SCENE_SETTINGS = ("enable_tgs", "enable_pcm", "enable_friction_every_iteration")
+BODY_SETTINGS = ("solver_position_iterations", "solver_velocity_iterations", "sleep_threshold")
 
-#: Block settings of the ``"tuned"`` profile (``"default"`` keeps SAPIEN's body defaults:
-#: position iterations 10, velocity iterations 1, sleep threshold 0.005). Measured with
-#: PGS on the stick-slip case: velocity iterations 1 give 4.5e-3 x_s and a breakaway at
-#: 0.9985 F_s three steps late, 4 give 3.0e-3 x_s at 0.9975 F_s, 16 the same as 4.
-#: Position iterations 4, 10 and 20 are the same with 4 velocity iterations (30: worse,
-#: 7.6e-3 x_s with 1). The sleep threshold makes no difference: a block on a plate moved by
-#: a kinematic target never sleeps (measured on a stick on a plate slower than the sleep
-#: speed, 0.6 s: the same with threshold 0 and the default).
-TUNED_BODY_SETTINGS: dict[str, int] = {"solver_velocity_iterations": 4}
+#: The ``"tuned"`` profile's changes to `SETTINGS`' defaults.
+TUNED_SETTINGS: dict[str, bool | int] = {
+    # Measured on the stick-slip case at dt = 1e-5 (native, velocity iterations 4): the
+    # Gauss-Seidel PGS solver holds static friction to 0.9975 F_s and errs 3.0e-3 x_s; TGS
+    # lets go at 0.875 F_s, 5.2e-2 x_s of error, whatever its iterations (velocity 1, 4 and
+    # 16 the same; position 4 and 30: 0.91 and 0.84 F_s).
+    "enable_tgs": False,
+    # Measured with PGS on the stick-slip case: velocity iterations 1 give 4.5e-3 x_s and a
+    # breakaway at 0.9985 F_s three steps late, 4 give 3.0e-3 x_s at 0.9975 F_s, 16 the
+    # same as 4.
+    "solver_velocity_iterations": 4,
+    # Not changed, measured: PCM off gives the same trajectory; friction every iteration
+    # off is worse with PGS (4.1e-3 x_s). Position iterations 4, 10 and 20 are the same
+    # with 4 velocity iterations (30: worse, 7.6e-3 x_s with 1). The sleep threshold makes
+    # no difference: a block on a plate moved by a kinematic target never sleeps (measured
+    # on a stick on a plate slower than the sleep speed, 0.6 s: the same with threshold 0
+    # and the default).
+}
 
 
 @dataclass
@@ -126,15 +177,14 @@ def _material_coefficients(spec: RunSpec) -> tuple[float, float]:
 
 
 def _scene_config(spec: RunSpec) -> Any:
-    """A fresh `PhysxSceneConfig` with SAPIEN's defaults, the scenario's gravity and the
-    settings of ``spec.profile``."""
+    """A fresh `PhysxSceneConfig` with the scenario's gravity and the scene settings of
+    ``spec.settings`` (`SCENE_SETTINGS`)."""
     from sapien import physx
 
     config = physx.PhysxSceneConfig()
     config.gravity = np.array([0.0, 0.0, -spec.scenario.gravity], dtype=np.float32)
-    if spec.profile == "tuned":
-        for key, value in TUNED_SCENE_SETTINGS.items():
-            setattr(config, key, value)
+    for key in SCENE_SETTINGS:
+        setattr(config, key, spec.settings[key])
     return config
 
 
@@ -177,9 +227,8 @@ def build_model(spec: RunSpec, block_shape: str = "sphere") -> PhysxModel:
         block.attach(physx.PhysxCollisionShapeBox(half_size=[h / 2] * 3, material=material))
     block.mass = s.mass
     block.set_locked_motion_axes([False, True, False, True, True, True])
-    if spec.profile == "tuned":
-        for key, value in TUNED_BODY_SETTINGS.items():
-            setattr(block, key, value)
+    for key in BODY_SETTINGS:
+        setattr(block, key, spec.settings[key])
     block_entity = sapien.Entity()
     block_entity.add_component(block)
     block_entity.set_pose(sapien.Pose([spec.x0, 0.0, h / 2]))
@@ -210,6 +259,8 @@ class PhysxEngine(Engine):
     name = "physx"
     package = "sapien"
     distribution = "sapien"
+    settings_space = SETTINGS
+    tuned_settings = TUNED_SETTINGS
     capabilities = Capabilities(
         native_static_kinetic=True,
         friction_modes=("native", "kinetic", "static", "switch"),
@@ -343,15 +394,12 @@ class _PhysxStepper(Stepper):
         meta["normal_min"], meta["normal_max"] = float(rec[5].min()), float(rec[5].max())
         config, block = self.model.system.config, self.model.block
         meta["settings"] = {
-            "enable_tgs": bool(config.enable_tgs),
-            "enable_pcm": bool(config.enable_pcm),
-            "enable_friction_every_iteration": bool(config.enable_friction_every_iteration),
+            **{key: bool(getattr(config, key)) for key in SCENE_SETTINGS},
             "solver_position_iterations": int(block.solver_position_iterations),
             "solver_velocity_iterations": int(block.solver_velocity_iterations),
             "sleep_threshold": float(block.sleep_threshold),
-            "block_shape": self.block_shape,
-            "block_mass": float(block.mass),
         }
+        meta["block_shape"], meta["block_mass"] = self.block_shape, float(block.mass)
         if self.rule is not None:
             meta["coefficient_switches"] = self.switches
         return Trajectory(

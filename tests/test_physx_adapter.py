@@ -27,7 +27,7 @@ from engine_cases import (
 )
 
 from compare.classic_law import classic_law_stops
-from engines.physx_adapter import PhysxEngine
+from engines.physx_adapter import BODY_SETTINGS, SCENE_SETTINGS, SETTINGS, PhysxEngine
 from reference import Scenario, Trajectory
 
 DT = 1e-5
@@ -120,7 +120,7 @@ def test_box_block_is_worse_than_a_sphere() -> None:
         traj = BOX.simulate(STICK_SLIP, t_end=2 * STICK_SLIP.period_b, dt=DT, profile=profile)
         err = max_error_xs(STICK_SLIP, traj)
         assert 0.9 * measured < err < 1.1 * measured, (profile, err)
-        assert traj.meta["settings"]["block_shape"] == "box"
+        assert traj.meta["block_shape"] == "box"
 
 
 def test_plate_is_dragged_on_its_prescribed_path(stick_slip: dict[str, Trajectory]) -> None:
@@ -216,6 +216,46 @@ def test_runs_leave_the_global_scene_config_alone(capfd: pytest.CaptureFixture[s
     assert traj.meta["settings"]["enable_tgs"] is False
     assert physx.get_scene_config().enable_tgs == before
     assert capfd.readouterr() == ("", "")
+
+
+def test_declared_defaults_are_sapiens() -> None:
+    """The ``"default"`` profile is what a new SAPIEN user gets: every declared setting's
+    default is the value a fresh `PhysxSceneConfig` (the scene's) or a fresh
+    `PhysxRigidDynamicComponent` (the block's) reads back, bit for bit, and every
+    declared setting is one of the two."""
+    from sapien import physx
+
+    config, body = physx.PhysxSceneConfig(), physx.PhysxRigidDynamicComponent()
+    assert set(SETTINGS) == set(SCENE_SETTINGS) | set(BODY_SETTINGS)
+    for key in SCENE_SETTINGS:
+        assert SETTINGS[key].default == getattr(config, key), key
+    for key in BODY_SETTINGS:
+        assert SETTINGS[key].default == getattr(body, key), key
+
+
+def test_changed_settings_reach_the_engine() -> None:
+    """A point with every setting changed is what the engine reads back (meta's settings,
+    from the system's config and the block), and it changes the run: with PGS the block
+    holds static friction to 0.9966 F_s before it lets go (measured), where SAPIEN's TGS
+    lets go at 0.875 F_s (`test_breakaway_from_rest`); bar 0.99 between them."""
+    point = {
+        "enable_tgs": False,
+        "solver_position_iterations": 4,
+        "solver_velocity_iterations": 2,
+        "enable_pcm": False,
+        "enable_friction_every_iteration": False,
+        "sleep_threshold": 0.0,
+    }
+    assert all(point[key] != SETTINGS[key].default for key in SETTINGS)
+    changed = ENGINE.simulate(STICK_SLIP, t_end=3e-3, dt=DT, profile="changed", settings=point)
+    default = ENGINE.simulate(STICK_SLIP, t_end=3e-3, dt=DT, profile="default")
+    assert changed.meta["settings"] == point
+    assert default.meta["settings"] == SETTINGS.defaults()
+    held = {
+        "changed": first_breakaway(changed, REST_FRACTION)[1],
+        "default": first_breakaway(default, REST_FRACTION)[1],
+    }
+    assert held["changed"] > 0.99 > held["default"], held
 
 
 def test_bad_block_shape() -> None:
