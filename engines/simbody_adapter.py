@@ -36,30 +36,35 @@ process-wide `Logger` is switched ``Off`` where the adapters import OpenSim (`_o
 the one engine-global setting they change, since setting a level back logs), so a run
 prints and writes nothing.
 
-Profiles: ``"default"`` is OpenSim's defaults (the `Manager`'s RungeKuttaMerson at its
-default accuracy 1e-5; HuntCrossley's transition velocity 0.01 m/s; the exponential
-spring's parameters, made for a person's foot on the floor); ``"tuned"`` the settings of
-`HC_TUNED` and `ECF_TUNED`, each measured (their comments).
+Settings (`HC_SETTINGS`, `ECF_SETTINGS`): the ``"default"`` profile is OpenSim's defaults
+(the `Manager`'s RungeKuttaMerson at Simbody's default accuracy 1e-3 -- the Manager sets
+none; HuntCrossley's transition velocity 0.01 m/s; the exponential spring's parameters,
+made for a person's foot on the floor) but for HuntCrossley's stiffness and dissipation,
+which OpenSim leaves at 0 (no contact: the model must choose them); ``"tuned"`` the
+changes of `HC_TUNED` and `ECF_TUNED`, each measured (their comments).
 """
 
 from __future__ import annotations
 
 import math
 from abc import abstractmethod
-from dataclasses import asdict, dataclass
-from typing import Any, ClassVar
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from reference import Scenario, Trajectory
 
 from .base import Capabilities, Engine, RunSpec, Stepper, note_plate_tracking
+from .settings import Setting, SettingsSpace, SettingValue
 
 __all__ = [
+    "ECF_SETTINGS",
     "ECF_TUNED",
+    "HC_SETTINGS",
     "HC_TUNED",
-    "ExponentialSettings",
-    "HuntCrossleySettings",
+    "INTEGRATOR_METHODS",
     "SimbodyExponential",
     "SimbodyHuntCrossley",
 ]
@@ -67,82 +72,144 @@ __all__ = [
 #: The block's sphere radius [m] (HuntCrossley): a wiper lip's scale. With the rotation
 #: locked the radius enters only the normal stiffness.
 SPHERE_RADIUS = 5e-3
-#: HuntCrossley's stiffness E and dissipation c [s/m], in both profiles (OpenSim's defaults
-#: are 0: no contact; the model must choose them). OpenSim hands Simbody E^(2/3), which
-#: Simbody halves between the two surfaces, so F = (4/3) sqrt(R) (E^(2/3) / 2)^1.5
-#: delta^1.5 (1 + 1.5 c delta'): E = 1e8 presses the sphere in by 3.5e-5 m (0.017 x_s)
-#: under N = 0.70 N. Measured on the stick-slip case (tuned): the normal force stays m g + P
-#: to 1e-12 with c = 0 and 2e-14 with c = 1; c = 0 / 1 / 10 give 5.77e-3 / 5.60e-3 /
-#: 5.78e-3 x_s and E = 1e7 / 1e9 (c = 1) 5.77e-3 / 5.76e-3: neither matters much here.
-HC_STIFFNESS = 1e8
-HC_DISSIPATION = 1.0
 #: Bracket [m] of the block's height search for the normal equilibrium (`_rest_height`).
 _ECF_HEIGHT_BRACKET = (-1e-2, 1e-2)
 
-
-@dataclass(frozen=True)
-class HuntCrossleySettings:
-    """Settings of a ``simbody-hc`` profile (None: OpenSim's default).
-
-    Attributes
-    ----------
-    transition_velocity : float or None
-        HuntCrossley's v_t [m/s] (default 0.01): the slip speed at which friction reaches
-        mu_s N.
-    accuracy : float or None
-        The `Manager`'s integrator accuracy (default 1e-5).
-    """
-
-    transition_velocity: float | None = None
-    accuracy: float | None = None
-
-
-@dataclass(frozen=True)
-class ExponentialSettings:
-    """Settings of a ``simbody-ecf`` profile (None: OpenSim's default).
-
-    Attributes
-    ----------
-    friction_elasticity : float or None
-        Stiffness of the friction spring to the anchor point [N/m] (default 2e4).
-    friction_viscosity : float or None
-        Its damping [N s/m] (default 282.8 = 2 sqrt(2e4 x 1 kg): critical for 1 kg).
-    settle_velocity : float or None
-        Slip speed [m/s] below which a sliding contact may settle to static (default 0.01).
-    accuracy : float or None
-        The `Manager`'s integrator accuracy (default 1e-5).
-    """
-
-    friction_elasticity: float | None = None
-    friction_viscosity: float | None = None
-    settle_velocity: float | None = None
-    accuracy: float | None = None
-
-
-#: ``simbody-hc`` ``"tuned"`` profile; measured on the stick-slip case (2 periods, dt 1e-5,
-#: native), max |x - x_ref| / x_s: v_t 1e-2 / 1e-3 / 1e-4 / 1e-5 m/s at OpenSim's accuracy
-#: 1e-5 give 3.7e-2 / 8.3e-2 / 8.7e-2 / 8.7e-2 (the smaller v_t, the stiffer the stick,
-#: and the default accuracy lets it ring); at accuracy 1e-7, 3.7e-2 / 5.6e-3 / 5.4e-4 /
-#: 1.1e-2. A stick costs: the friction's slope mu_s N / v_t makes a time constant
-#: m v_t / (mu_s N) (1.1e-6 s at v_t = 1e-3) that the explicit integrator must resolve,
-#: so a held block integrates at 321 steps of dt a second at v_t = 1e-3 and 52 at 1e-4
-#: (1328 at OpenSim's 1e-2; the continuous-stick case, loaded machine), and the creep is
-#: linear in v_t (6.1e-4 / 6.1e-5 x_s). v_t = 1e-3 is kept: 10 times OpenSim's default
-#: accuracy on the stick-slip case for 6 times less than 1e-4 costs in a stick
-#: (``SimbodyHuntCrossley(HuntCrossleySettings(1e-4, 1e-7))`` is the accurate one).
-HC_TUNED = HuntCrossleySettings(transition_velocity=1e-3, accuracy=1e-7)
-#: ``simbody-ecf`` ``"tuned"`` profile; measured on the stick-slip case (2 periods, dt 1e-5,
-#: native), max |x - x_ref| / x_s: OpenSim's defaults (friction elasticity 2e4 N/m,
-#: viscosity 282.8 N s/m -- critical for 1 kg, 46 times critical for the 0.47 g block --,
-#: accuracy 1e-5) give 1.26e-2; accuracy 1e-7 alone 2.45e-2; the viscosity critical for the
-#: block, 2 sqrt(k_xy m), 1.63e-2 (1.80e-2 at 1e-7); a stiffer anchor spring with critical
-#: viscosity at accuracy 1e-7: k_xy 1e5 / 2e5 / 5e5 / 1e6 give 2.9e-3 / 1.4e-3 / 1.2e-3 /
-#: 3.8e-3 (2e5 at accuracy 1e-6 / 1e-8: 3.8e-3 / 1.6e-3). The settle velocity stays at its
-#: 0.01 m/s: 1e-3 gives 8.7e-2 and misses events, 0.1 gives 0.13. The viscosity below is
-#: 2 sqrt(5e5 N/m x 4.7e-4 kg), critical for the wiper's block.
-ECF_TUNED = ExponentialSettings(
-    friction_elasticity=5e5, friction_viscosity=30.66, settle_velocity=None, accuracy=1e-7
+#: The `Manager`'s integrators (`Manager.IntegratorMethod`'s names): every one takes an
+#: accuracy here, and each gives a different run.
+INTEGRATOR_METHODS = (
+    "RungeKuttaMerson",
+    "RungeKuttaFeldberg",
+    "RungeKutta3",
+    "RungeKutta2",
+    "SemiExplicitEuler2",
+    "Verlet",
+    "CPodes",
+    "ExplicitEuler",
 )
+#: The integrator's settings, the same in both variants. OpenSim's `Manager` makes a
+#: RungeKuttaMerson and sets no accuracy: Simbody's integrators then use 1e-3 (and a
+#: constraint tolerance a tenth of it).
+_INTEGRATOR_SETTINGS = (
+    Setting(
+        "integrator_method",
+        "RungeKuttaMerson",
+        "the Manager's integrator (CPodes is implicit, the others explicit)",
+        choices=INTEGRATOR_METHODS,
+    ),
+    Setting(
+        "integrator_accuracy",
+        1e-3,
+        "the integrator's relative accuracy: it takes internal steps inside each dt until "
+        "its error estimate is within it",
+        low=1e-10,
+        high=1e-1,
+        log=True,
+    ),
+)
+
+#: The settings an OpenSim user may change on the ``simbody-hc`` model. Defaults: a fresh
+#: `HuntCrossleyForce`'s transition velocity, the Manager's integrator; the stiffness and
+#: dissipation are the model's (OpenSim's 0 is no contact). OpenSim hands Simbody
+#: E^(2/3), which Simbody halves between the two surfaces, so F = (4/3) sqrt(R)
+#: (E^(2/3) / 2)^1.5 delta^1.5 (1 + 1.5 c delta'): E = 1e8 presses the sphere in by
+#: 3.5e-5 m (0.017 x_s) under N = 0.70 N. Measured on the stick-slip case (tuned): the
+#: normal force stays m g + P to 1e-12 with c = 0 and 2e-14 with c = 1; c = 0 / 1 / 10
+#: give 5.77e-3 / 5.60e-3 / 5.78e-3 x_s and E = 1e7 / 1e9 (c = 1) 5.77e-3 / 5.76e-3:
+#: neither matters much here, and neither is changed by the tuned profile.
+HC_SETTINGS = SettingsSpace(
+    Setting(
+        "transition_velocity",
+        0.01,
+        "the slip speed at which the friction reaches mu_s N (below it the block creeps)",
+        unit="m/s",
+        low=1e-7,
+        high=1.0,
+        log=True,
+    ),
+    Setting(
+        "stiffness",
+        1e8,
+        "the contact's Hertz stiffness E (OpenSim's default 0 is no contact; searched from "
+        "1e6: at 1.7e5 the sphere sinks half its radius)",
+        unit="N/m^2",
+        low=1e6,
+        high=1e11,
+        log=True,
+    ),
+    Setting(
+        "dissipation",
+        1.0,
+        "the contact's Hunt-Crossley dissipation c (OpenSim's default 0 is no damping)",
+        unit="s/m",
+        low=0.0,
+        high=100.0,
+    ),
+    *_INTEGRATOR_SETTINGS,
+)
+#: ``simbody-hc`` ``"tuned"`` profile, its changes to `HC_SETTINGS`' defaults; measured on
+#: the stick-slip case (2 periods, dt 1e-5, native), max |x - x_ref| / x_s: v_t 1e-2 /
+#: 1e-3 / 1e-4 / 1e-5 m/s at OpenSim's default accuracy give 3.7e-2 / 8.3e-2 / 8.7e-2 /
+#: 8.7e-2 (the smaller v_t, the stiffer the stick, and the default accuracy lets it ring);
+#: at accuracy 1e-7, 3.7e-2 / 5.6e-3 / 5.4e-4 / 1.1e-2. A stick costs: the friction's slope
+#: mu_s N / v_t makes a time constant m v_t / (mu_s N) (1.1e-6 s at v_t = 1e-3) that the
+#: explicit integrator must resolve, so a held block integrates at 321 steps of dt a
+#: second at v_t = 1e-3 and 52 at 1e-4 (1328 at OpenSim's 1e-2; the continuous-stick
+#: case, loaded machine), and the creep is linear in v_t (6.1e-4 / 6.1e-5 x_s). v_t = 1e-3
+#: is kept: 10 times OpenSim's default accuracy on the stick-slip case for 6 times less
+#: than 1e-4 costs in a stick (``settings={"transition_velocity": 1e-4,
+#: "integrator_accuracy": 1e-7}`` is the accurate one). (These notes called OpenSim's
+#: default accuracy 1e-5; it is Simbody's 1e-3, the runs measured were at the default.)
+HC_TUNED: dict[str, SettingValue] = {"transition_velocity": 1e-3, "integrator_accuracy": 1e-7}
+
+#: The settings an OpenSim user may change on the ``simbody-ecf`` model; the defaults are
+#: a fresh `ExponentialContactForce`'s and the Manager's.
+ECF_SETTINGS = SettingsSpace(
+    Setting(
+        "friction_elasticity",
+        20000.0,
+        "stiffness of the friction spring to the anchor point on the plane",
+        unit="N/m",
+        low=1e2,
+        high=1e8,
+        log=True,
+    ),
+    Setting(
+        "friction_viscosity",
+        282.842712474619,
+        "damping of the friction spring (OpenSim's default is critical for 1 kg)",
+        unit="N s/m",
+        low=1e-3,
+        high=1e5,
+        log=True,
+    ),
+    Setting(
+        "settle_velocity",
+        0.01,
+        "slip speed below which a sliding contact may settle to static",
+        unit="m/s",
+        low=1e-5,
+        high=1.0,
+        log=True,
+    ),
+    *_INTEGRATOR_SETTINGS,
+)
+#: ``simbody-ecf`` ``"tuned"`` profile, its changes to `ECF_SETTINGS`' defaults; measured on
+#: the stick-slip case (2 periods, dt 1e-5, native), max |x - x_ref| / x_s: OpenSim's
+#: defaults (friction elasticity 2e4 N/m, viscosity 282.8 N s/m -- critical for 1 kg, 46
+#: times critical for the 0.47 g block --, Simbody's default accuracy 1e-3) give 1.26e-2;
+#: accuracy 1e-7 alone 2.45e-2; the viscosity critical for the block, 2 sqrt(k_xy m),
+#: 1.63e-2 (1.80e-2 at 1e-7); a stiffer anchor spring with critical viscosity at accuracy
+#: 1e-7: k_xy 1e5 / 2e5 / 5e5 / 1e6 give 2.9e-3 / 1.4e-3 / 1.2e-3 / 3.8e-3 (2e5 at
+#: accuracy 1e-6 / 1e-8: 3.8e-3 / 1.6e-3). The settle velocity stays at its 0.01 m/s:
+#: 1e-3 gives 8.7e-2 and misses events, 0.1 gives 0.13. The viscosity below is
+#: 2 sqrt(5e5 N/m x 4.7e-4 kg), critical for the wiper's block. (These notes called the
+#: default accuracy 1e-5; it is Simbody's 1e-3, the runs measured were at the default.)
+ECF_TUNED: dict[str, SettingValue] = {
+    "friction_elasticity": 5e5,
+    "friction_viscosity": 30.66,
+    "integrator_accuracy": 1e-7,
+}
 
 
 def _opensim() -> Any:
@@ -196,39 +263,52 @@ def _block_on_planar_joint(model: Any, scenario: Scenario) -> tuple[Any, Any, An
     return block, x, y
 
 
-def _manager(model: Any, state: Any, accuracy: float | None) -> Any:
-    """A `Manager` (RungeKuttaMerson, OpenSim's default) started at ``state``."""
+def _manager(model: Any, state: Any, settings: Mapping[str, SettingValue]) -> Any:
+    """A `Manager` with the integrator of ``settings`` started at ``state``."""
     opensim = _opensim()
     manager = opensim.Manager(model)
-    manager.setIntegratorMethod(opensim.Manager.IntegratorMethod_RungeKuttaMerson)
-    if accuracy is not None:
-        manager.setIntegratorAccuracy(accuracy)
+    manager.setIntegratorMethod(_integrator_method(settings["integrator_method"]))
+    manager.setIntegratorAccuracy(settings["integrator_accuracy"])
     manager.initialize(state)
     return manager
 
 
+def _integrator_method(name: SettingValue) -> int:
+    """OpenSim's `Manager.IntegratorMethod` value of an integrator's name."""
+    return int(getattr(_opensim().Manager, f"IntegratorMethod_{name}"))
+
+
+def _integrator_in_force(manager: Any, settings: Mapping[str, SettingValue]) -> dict[str, Any]:
+    """The integrator settings in force: the method read back from ``manager``; the
+    accuracy as set (OpenSim's Python bindings do not expose the Manager's integrator)."""
+    method = manager.getIntegratorMethod()
+    name = next(n for n in INTEGRATOR_METHODS if _integrator_method(n) == method)
+    return {"integrator_method": name, "integrator_accuracy": settings["integrator_accuracy"]}
+
+
 class _SimbodyEngine(Engine):
     """What the two Simbody variants share: the run (`_SimbodyStepper`), the equilibrium
-    height, the settings of a profile."""
+    height, the settings in force."""
 
     package = "opensim"
     distribution = "opensim"
-    _default_settings: ClassVar[Any]
-
-    def __init__(self, tuned: Any) -> None:
-        self.tuned = tuned
-
-    def _settings(self, spec: RunSpec) -> Any:
-        return self.tuned if spec.profile == "tuned" else self._default_settings
 
     def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
         model = self._build(spec)
-        meta["settings"] = asdict(self._settings(spec))
+        meta["settings"] = {
+            **self._contact_in_force(model.contact),
+            **_integrator_in_force(model.manager, spec.settings),
+        }
         return _SimbodyStepper(spec, meta, model, self)
 
     @abstractmethod
     def _build(self, spec: RunSpec) -> _Model:
-        """The variant's model of ``spec`` at its start, its `Manager` initialised."""
+        """The variant's model of ``spec`` at its start (its contact from
+        ``spec.settings``), its `Manager` initialised."""
+
+    @abstractmethod
+    def _contact_in_force(self, contact: Any) -> dict[str, float]:
+        """The contact settings of the variant's space, read back from its force."""
 
     @abstractmethod
     def forces(self, model: _Model) -> tuple[float, float]:
@@ -323,7 +403,8 @@ class SimbodyHuntCrossley(_SimbodyEngine):
     HuntCrossley contact with its own static/dynamic friction."""
 
     name = "simbody-hc"
-    _default_settings = HuntCrossleySettings()
+    settings_space = HC_SETTINGS
+    tuned_settings = HC_TUNED
     capabilities = Capabilities(
         native_static_kinetic=True,
         friction_modes=("native", "kinetic", "static"),
@@ -341,9 +422,6 @@ class SimbodyHuntCrossley(_SimbodyEngine):
         ),
     )
 
-    def __init__(self, tuned: HuntCrossleySettings = HC_TUNED) -> None:
-        super().__init__(tuned)
-
     def forces(self, model: _Model) -> tuple[float, float]:
         model.model.realizeDynamics(model.state)
         values = model.contact.getRecordValues(model.state)
@@ -352,7 +430,7 @@ class SimbodyHuntCrossley(_SimbodyEngine):
 
     def _build(self, spec: RunSpec) -> _Model:
         opensim = _opensim()
-        s, settings = spec.scenario, self._settings(spec)
+        s, settings = spec.scenario, spec.settings
         model = opensim.Model()
         model.setGravity(opensim.Vec3(0, -s.gravity, 0))
         plate = opensim.Body("plate", 1.0, opensim.Vec3(0), opensim.Inertia(1, 1, 1))
@@ -371,14 +449,13 @@ class SimbodyHuntCrossley(_SimbodyEngine):
         model.addContactGeometry(floor)
         model.addContactGeometry(ball)
         contact = opensim.HuntCrossleyForce()
-        contact.setStiffness(HC_STIFFNESS)
-        contact.setDissipation(HC_DISSIPATION)
+        contact.setStiffness(settings["stiffness"])
+        contact.setDissipation(settings["dissipation"])
         mu_s, mu_k = _coefficients(spec)
         contact.setStaticFriction(mu_s)
         contact.setDynamicFriction(mu_k)
         contact.setViscousFriction(0.0)
-        if settings.transition_velocity is not None:
-            contact.setTransitionVelocity(settings.transition_velocity)
+        contact.setTransitionVelocity(settings["transition_velocity"])
         contact.addGeometry("floor")
         contact.addGeometry("ball")
         model.addForce(contact)
@@ -390,8 +467,15 @@ class SimbodyHuntCrossley(_SimbodyEngine):
         bracket = (SPHERE_RADIUS / 2, SPHERE_RADIUS)
         y.setValue(state, self._rest_height(built, self.forces, s.normal_force, bracket))
         y.setSpeedValue(state, 0.0)
-        built.manager = _manager(model, state, settings.accuracy)
+        built.manager = _manager(model, state, settings)
         return built
+
+    def _contact_in_force(self, contact: Any) -> dict[str, float]:
+        return {
+            "transition_velocity": float(contact.getTransitionVelocity()),
+            "stiffness": float(contact.getStiffness()),
+            "dissipation": float(contact.getDissipation()),
+        }
 
 
 def _add_load(model: Any, block: Any, along_x: Any, scenario: Scenario) -> None:
@@ -407,7 +491,8 @@ class SimbodyExponential(_SimbodyEngine):
     built in the plate's frame."""
 
     name = "simbody-ecf"
-    _default_settings = ExponentialSettings()
+    settings_space = ECF_SETTINGS
+    tuned_settings = ECF_TUNED
     capabilities = Capabilities(
         native_static_kinetic=True,
         friction_modes=("native", "kinetic", "static"),
@@ -422,9 +507,6 @@ class SimbodyExponential(_SimbodyEngine):
         ),
     )
 
-    def __init__(self, tuned: ExponentialSettings = ECF_TUNED) -> None:
-        super().__init__(tuned)
-
     def forces(self, model: _Model) -> tuple[float, float]:
         model.model.realizeDynamics(model.state)
         contact, state = model.contact, model.state
@@ -434,7 +516,7 @@ class SimbodyExponential(_SimbodyEngine):
 
     def _build(self, spec: RunSpec) -> _Model:
         opensim = _opensim()
-        s, settings = spec.scenario, self._settings(spec)
+        s, settings = spec.scenario, spec.settings
         model = opensim.Model()
         model.setGravity(opensim.Vec3(0, -s.gravity, 0))
         block, x, y = _block_on_planar_joint(model, s)
@@ -446,13 +528,9 @@ class SimbodyExponential(_SimbodyEngine):
         mu_s, mu_k = _coefficients(spec)
         contact.setInitialMuStatic(mu_s)
         contact.setInitialMuKinetic(mu_k)
-        for value, setter in (
-            (settings.friction_elasticity, contact.setFrictionElasticity),
-            (settings.friction_viscosity, contact.setFrictionViscosity),
-            (settings.settle_velocity, contact.setSettleVelocity),
-        ):
-            if value is not None:
-                setter(value)
+        contact.setFrictionElasticity(settings["friction_elasticity"])
+        contact.setFrictionViscosity(settings["friction_viscosity"])
+        contact.setSettleVelocity(settings["settle_velocity"])
         model.addForce(contact)
         # The plate frame's inertial force -m x_b'' and the part -k x_b of the spring's
         # -k x that the relative coordinate x - x_b leaves out.
@@ -467,5 +545,12 @@ class SimbodyExponential(_SimbodyEngine):
         )
         y.setSpeedValue(state, 0.0)
         contact.resetAnchorPoint(state)
-        built.manager = _manager(model, state, settings.accuracy)
+        built.manager = _manager(model, state, settings)
         return built
+
+    def _contact_in_force(self, contact: Any) -> dict[str, float]:
+        return {
+            "friction_elasticity": float(contact.getFrictionElasticity()),
+            "friction_viscosity": float(contact.getFrictionViscosity()),
+            "settle_velocity": float(contact.getSettleVelocity()),
+        }

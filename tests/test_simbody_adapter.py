@@ -32,10 +32,11 @@ from engine_cases import (
 
 from compare.classic_law import classic_law_stops
 from engines.simbody_adapter import (
-    ECF_TUNED,
-    HC_TUNED,
+    ECF_SETTINGS,
+    HC_SETTINGS,
     SimbodyExponential,
     SimbodyHuntCrossley,
+    _opensim,
 )
 from reference import Trajectory
 
@@ -278,10 +279,109 @@ def test_one_coefficient_modes(
 
 
 def test_settings_in_force_are_in_meta(stick_slip: dict[tuple[str, str], Trajectory]) -> None:
-    """A run says which settings it ran with (None: OpenSim's default)."""
-    for name, tuned in (("simbody-hc", HC_TUNED), ("simbody-ecf", ECF_TUNED)):
-        assert stick_slip[name, "tuned"].meta["settings"]["accuracy"] == tuned.accuracy
-        assert set(stick_slip[name, "default"].meta["settings"].values()) == {None}
+    """A run says which settings it ran with: its profile's point, the contact's read back
+    from the force element and the integrator's method from the Manager."""
+    for (name, profile), traj in stick_slip.items():
+        assert traj.meta["settings"] == ENGINES[name].profile_settings(profile)
+
+
+def test_declared_defaults_are_opensims() -> None:
+    """The declared defaults are what a new OpenSim user gets, read back from fresh
+    objects: a `HuntCrossleyForce`'s transition velocity, an `ExponentialContactForce`'s
+    friction elasticity, viscosity and settle velocity, a `Manager`'s integrator. Two
+    cannot be read back:
+
+    - HuntCrossley's stiffness and dissipation, which OpenSim leaves at 0 (read here): no
+      contact force at all, so the model's values (1e8 N/m^2, 1 s/m) are the defaults;
+    - the integrator's accuracy: OpenSim's Python bindings do not expose the Manager's
+      integrator, and the Manager sets none, so Simbody's 1e-3 applies. Checked by a run:
+      a spring-mass integrated at the declared default is, bit for bit, the run of a
+      Manager given no accuracy (and 1e-5 is not, so the check can tell).
+    """
+    opensim = _opensim()
+    hc = opensim.HuntCrossleyForce()
+    assert HC_SETTINGS["transition_velocity"].default == hc.getTransitionVelocity()
+    assert hc.getStiffness() == 0.0 and hc.getDissipation() == 0.0
+    model = opensim.Model()
+    body = opensim.Body("block", 1.0, opensim.Vec3(0), opensim.Inertia(1, 1, 1))
+    model.addBody(body)
+    slider = opensim.SliderJoint("slider", model.getGround(), body)
+    model.addJoint(slider)
+    ecf = opensim.ExponentialContactForce(opensim.Transform(), body, opensim.Vec3(0))
+    for key, value in (
+        ("friction_elasticity", ecf.getFrictionElasticity()),
+        ("friction_viscosity", ecf.getFrictionViscosity()),
+        ("settle_velocity", ecf.getSettleVelocity()),
+    ):
+        assert ECF_SETTINGS[key].default == value, key
+    spring = opensim.SpringGeneralizedForce(slider.updCoordinate().getName())
+    spring.setStiffness(1.0)
+    model.addForce(spring)
+    model.initSystem()
+
+    def end_state(accuracy: float | None) -> tuple[float, float]:
+        state = model.initializeState()
+        slider.updCoordinate().setValue(state, 1.0)
+        manager = opensim.Manager(model)
+        if accuracy is not None:
+            manager.setIntegratorAccuracy(accuracy)
+        manager.initialize(state)
+        end = manager.integrate(2.0)
+        return slider.getCoordinate().getValue(end), slider.getCoordinate().getSpeedValue(end)
+
+    for space in (HC_SETTINGS, ECF_SETTINGS):
+        method = space["integrator_method"].default
+        assert opensim.Manager(model).getIntegratorMethod() == getattr(
+            opensim.Manager, f"IntegratorMethod_{method}"
+        )
+        assert end_state(space["integrator_accuracy"].default) == end_state(None)
+    assert end_state(1e-5) != end_state(None)
+
+
+@pytest.mark.parametrize(
+    ("name", "changed", "measured"),
+    [
+        # Mostly the transition velocity: the held block creeps at a third of the speed.
+        (
+            "simbody-hc",
+            {
+                "transition_velocity": 3e-3,
+                "stiffness": 1e9,
+                "dissipation": 10.0,
+                "integrator_method": "RungeKuttaFeldberg",
+                "integrator_accuracy": 1e-5,
+            },
+            7.26e-3,
+        ),
+        # Mostly the anchor spring: five times as stiff, stretched a fifth as far.
+        (
+            "simbody-ecf",
+            {
+                "friction_elasticity": 1e5,
+                "friction_viscosity": 100.0,
+                "settle_velocity": 3e-3,
+                "integrator_method": "RungeKuttaFeldberg",
+                "integrator_accuracy": 1e-5,
+            },
+            2.14e-3,
+        ),
+    ],
+)
+def test_changed_settings_reach_the_engine(
+    name: str, changed: dict[str, float | str], measured: float
+) -> None:
+    """A point with every setting changed is what the engine reads back (meta's settings:
+    the contact's from the force element, the method from the Manager), and it moves the
+    block: over the first 3 ms (the breakaway) the run is this far off the default's, in
+    x_s (measured; band 10 %)."""
+    engine = ENGINES[name]
+    assert set(changed) == set(engine.settings_space)
+    assert all(changed[key] != engine.settings_space[key].default for key in changed)
+    traj = engine.simulate(STICK_SLIP, t_end=3e-3, dt=DT, profile="changed", settings=changed)
+    default = engine.simulate(STICK_SLIP, t_end=3e-3, dt=DT, profile="default")
+    assert traj.meta["settings"] == changed
+    off = np.max(np.abs(traj.x - default.x)) / STICK_SLIP.x_s
+    assert 0.9 * measured < off < 1.1 * measured, off
 
 
 def test_a_run_prints_and_writes_nothing(tmp_path: Path) -> None:
