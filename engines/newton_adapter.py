@@ -38,11 +38,13 @@ Friction modes: ``"kinetic"`` and ``"static"`` keep one coefficient. ``"switch"`
 emulates the paper's law (eqs. 1, 15) by writing ``shape_material_mu`` before each step
 with a predictive check of the force needed to stick (`engines.base.explicit_spring_switch`).
 
-Solvers: ``SolverXPBD`` (the registry's: Newton's basic examples default to it, so it is
-what a new user gets) or ``SolverSemiImplicit`` (``solver="semi_implicit"``, kept to
-measure against), whose penalty friction ``min(kf |v_rel|, mu N)`` cannot hold a stick: it
-creeps. Profiles: ``"default"`` is the solver's defaults; ``"tuned"`` the settings of
-`TUNED_SETTINGS` (each measured there).
+Settings (`SETTINGS`): the solver, ``SolverXPBD`` (the default: Newton's basic examples
+default to it, so it is what a new user gets) or ``SolverSemiImplicit`` (setting
+``solver = "semi_implicit"``, kept to measure against), whose penalty friction
+``min(kf |v_rel|, mu N)`` cannot hold a stick: it creeps; XPBD's iterations, contact
+relaxation and weighting; the shapes' penalty gains, which only SemiImplicit reads. The
+``"default"`` profile is Newton's defaults; ``"tuned"`` the changes of `TUNED_SETTINGS`
+(each measured there).
 
 Warp compiles each kernel module on first use and caches the binaries (by default in
 ``~/.cache/warp/<version>``, ``WARP_CACHE_PATH`` or ``wp.config.kernel_cache_dir``
@@ -55,7 +57,7 @@ Warp's start (`_start_warp`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -72,9 +74,11 @@ from .base import (
     explicit_spring_switch,
     note_plate_tracking,
 )
+from .settings import Setting, SettingsSpace, SettingValue
 
 __all__ = [
     "PLATE_DRIVES",
+    "SETTINGS",
     "SOLVERS",
     "TUNED_SETTINGS",
     "NewtonEngine",
@@ -91,22 +95,85 @@ SOLVERS = ("xpbd", "semi_implicit")
 #: alone (a teleported one, kept to show that it does not drag).
 PLATE_DRIVES = ("velocity", "pose")
 
-#: Solver settings of the ``"tuned"`` profile over the solver's defaults, per solver.
-#: XPBD (defaults: 2 iterations, rigid contact relaxation 0.8), measured on the stick-slip
-#: case at dt = 1e-5 (switch, 2 surface periods): relaxation 1.0 errs 1.33e-3 x_s against
-#: the default's 1.81e-2, holds static friction to 0.99997 F_s (default 0.960: it lets go
-#: 4 steps early) and slides at F_k to 1.7e-4 (median; default 3.9e-3 above it), and
-#: cuts the creep of a continuous stick from 2.9e-4 to 1.4e-6 x_s over 2 periods. With
-#: relaxation 1.0, 4 iterations give the same trajectory as 2 (not changed); with 0.8,
-#: 4 and 8 iterations give 1.9e-3 and 1.3e-3 x_s (relaxation 1.0 is the cheaper way).
-#: Contact weighting off makes no difference (1.81e-2 x_s, not changed). SemiImplicit has
-#: nothing to tune in the solver; its friction gain (`ShapeConfig.kf`, default 1000 N s/m,
-#: above the explicit bound 2 m / dt = 94) was measured at 90 and 47 N s/m on the first
-#: 0.3 surface period: 5.7e-2 and 6.1e-2 x_s against the default's 5.5e-2 (no better: a
-#: viscous friction F = kf v_rel slides at 0.4 N / kf, mm/s, whatever kf), so it stays.
-TUNED_SETTINGS: dict[str, dict[str, float | int]] = {
-    "xpbd": {"rigid_contact_relaxation": 1.0},
-    "semi_implicit": {},
+#: The settings of `SETTINGS` each solver reads (the solver's own, then the shapes').
+XPBD_SETTINGS = ("iterations", "rigid_contact_relaxation", "rigid_contact_con_weighting")
+SHAPE_SETTINGS = ("ke", "kd", "kf")
+
+#: The settings a Newton user may change on this model: the solver, XPBD's settings (the
+#: defaults of `SolverXPBD`'s signature) and the shapes' penalty gains, which only
+#: SemiImplicit reads (`ModelBuilder.ShapeConfig`'s defaults; Newton stores them in
+#: float32, where these defaults are exact).
+SETTINGS = SettingsSpace(
+    Setting(
+        "solver",
+        "xpbd",
+        "Newton's solver: XPBD (position-based) or SemiImplicit (penalty contact)",
+        choices=SOLVERS,
+    ),
+    Setting(
+        "iterations",
+        2,
+        "XPBD's constraint passes per step (XPBD only; Newton takes any count, searched to 64)",
+        low=1,
+        high=64,
+    ),
+    Setting(
+        "rigid_contact_relaxation",
+        0.8,
+        "XPBD's scale of each contact correction (XPBD only; above 1 over-relaxes)",
+        low=0.05,
+        high=2.0,
+    ),
+    Setting(
+        "rigid_contact_con_weighting",
+        True,
+        "XPBD divides a body's contact corrections by its number of contacts if true (XPBD only)",
+    ),
+    Setting(
+        "ke",
+        2500.0,
+        "the contact's penalty stiffness (SemiImplicit only)",
+        unit="N/m",
+        low=10.0,
+        high=1e7,
+        log=True,
+    ),
+    Setting(
+        "kd",
+        100.0,
+        "the contact's penalty damping (SemiImplicit only)",
+        unit="N s/m",
+        low=1e-3,
+        high=1e4,
+        log=True,
+    ),
+    Setting(
+        "kf",
+        1000.0,
+        "the friction's viscous gain: friction min(kf |v_rel|, mu N) (SemiImplicit only)",
+        unit="N s/m",
+        low=1e-1,
+        high=1e5,
+        log=True,
+    ),
+)
+
+#: The ``"tuned"`` profile's changes to `SETTINGS`' defaults.
+TUNED_SETTINGS: dict[str, SettingValue] = {
+    # XPBD, measured on the stick-slip case at dt = 1e-5 (switch, 2 surface periods):
+    # relaxation 1.0 errs 1.33e-3 x_s against the default's 1.81e-2, holds static friction
+    # to 0.99997 F_s (default 0.960: it lets go 4 steps early) and slides at F_k to 1.7e-4
+    # (median; default 3.9e-3 above it), and cuts the creep of a continuous stick from
+    # 2.9e-4 to 1.4e-6 x_s over 2 periods.
+    "rigid_contact_relaxation": 1.0,
+    # Not changed, measured: with relaxation 1.0, 4 iterations give the same trajectory as
+    # 2; with 0.8, 4 and 8 iterations give 1.9e-3 and 1.3e-3 x_s (relaxation 1.0 is the
+    # cheaper way). Contact weighting off makes no difference (1.81e-2 x_s). The solver
+    # stays XPBD (SemiImplicit cannot hold a stick, see the adapter's tests), and with it
+    # the shapes' gains are not read. SemiImplicit's friction gain kf (default 1000 N s/m,
+    # above the explicit bound 2 m / dt = 94) was measured at 90 and 47 N s/m on the first
+    # 0.3 surface period: 5.7e-2 and 6.1e-2 x_s against the default's 5.5e-2 (no better: a
+    # viscous friction F = kf v_rel slides at 0.4 N / kf, mm/s, whatever kf).
 }
 
 
@@ -176,26 +243,27 @@ def _start_warp() -> None:
         os.close(null)
 
 
-def _solver(model: Any, solver: str, profile: str) -> Any:
-    """A fresh solver ``solver`` on ``model``: its defaults, or `TUNED_SETTINGS`."""
+def _solver(model: Any, settings: Mapping[str, Any]) -> Any:
+    """A fresh solver on ``model``: the one ``settings`` names, with its settings."""
     import newton
 
-    settings: dict[str, Any] = dict(TUNED_SETTINGS[solver]) if profile == "tuned" else {}
-    if solver == "xpbd":
-        return newton.solvers.SolverXPBD(model, **settings)
-    return newton.solvers.SolverSemiImplicit(model, **settings)
+    if settings["solver"] == "xpbd":
+        return newton.solvers.SolverXPBD(model, **{key: settings[key] for key in XPBD_SETTINGS})
+    return newton.solvers.SolverSemiImplicit(model)
 
 
-def build_model(spec: RunSpec, solver: str = "xpbd") -> NewtonModel:
-    """The plate and block of ``spec.scenario`` in a fresh model on Warp's CPU device,
-    the block at (x0, v0), the plate at x_b(0); no step taken."""
+def build_model(spec: RunSpec) -> NewtonModel:
+    """The plate and block of ``spec.scenario`` in a fresh model on Warp's CPU device
+    with ``spec.settings``, the block at (x0, v0), the plate at x_b(0); no step taken."""
     import newton
     import warp as wp
 
     s, h = spec.scenario, BLOCK_SIZE
     with wp.ScopedDevice("cpu"):
         builder = newton.ModelBuilder(gravity=(0.0, 0.0, -s.gravity))
-        cfg = newton.ModelBuilder.ShapeConfig(mu=spec.mu_start, density=0.0)
+        cfg = newton.ModelBuilder.ShapeConfig(
+            mu=spec.mu_start, density=0.0, **{key: spec.settings[key] for key in SHAPE_SETTINGS}
+        )
         # Long enough that the block stays over the plate however far the plate moves.
         half_x = 2.0 * (s.amplitude + 20.0 * s.x_s) + 2.0 * h
         plate_x = float(s.plate_position(0.0))
@@ -218,7 +286,7 @@ def build_model(spec: RunSpec, solver: str = "xpbd") -> NewtonModel:
         contacts = pipeline.contacts()
         built = NewtonModel(
             model=model,
-            solver=_solver(model, solver, spec.profile),
+            solver=_solver(model, spec.settings),
             states=states,
             control=model.control(),
             pipeline=pipeline,
@@ -246,8 +314,6 @@ class NewtonEngine(Engine):
 
     Parameters
     ----------
-    solver : {"xpbd", "semi_implicit"}
-        Newton's solver: XPBD (the registry's) or SemiImplicit, kept to measure against.
     plate_drive : {"velocity", "pose"}
         How the plate is moved each step: its velocity and pose (the registry's: the
         contact solver sees the plate move and it drags the block), or its pose alone (a
@@ -257,6 +323,8 @@ class NewtonEngine(Engine):
     name = "newton"
     package = "newton"
     distribution = "newton"
+    settings_space = SETTINGS
+    tuned_settings = TUNED_SETTINGS
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static", "switch"),
@@ -271,14 +339,12 @@ class NewtonEngine(Engine):
         ),
     )
 
-    def __init__(self, solver: str = "xpbd", plate_drive: str = "velocity") -> None:
-        if solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
+    def __init__(self, plate_drive: str = "velocity") -> None:
         if plate_drive not in PLATE_DRIVES:
             raise ValueError(
                 f"plate_drive must be one of {list(PLATE_DRIVES)}, got {plate_drive!r}"
             )
-        self.solver, self.plate_drive = solver, plate_drive
+        self.plate_drive = plate_drive
 
     @contextmanager
     def _bare_loop(self, spec: RunSpec) -> Iterator[Callable[[], None]]:
@@ -288,7 +354,7 @@ class NewtonEngine(Engine):
         coefficient switched."""
         s, dt = spec.scenario, spec.dt
         with _warp_quiet():
-            nm = build_model(spec, self.solver)
+            nm = build_model(spec)
             x_b = s.plate_position(np.arange(spec.steps + 1, dtype=np.float64) * dt)
             plate_v = (np.diff(x_b) / dt).tolist()
             targets = x_b[1:].tolist()
@@ -309,7 +375,7 @@ class NewtonEngine(Engine):
             yield loop
 
     def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
-        return _NewtonStepper(spec, meta, self.solver, self.plate_drive)
+        return _NewtonStepper(spec, meta, self.plate_drive)
 
 
 class _NewtonStepper(Stepper):
@@ -317,10 +383,10 @@ class _NewtonStepper(Stepper):
     the next step starts from (the block's x and v before it, the last plate velocity, the
     coefficient in force) and the samples so far, one array per `advance`."""
 
-    def __init__(self, spec: RunSpec, meta: dict[str, Any], solver: str, drive: str) -> None:
-        self.spec, self.meta, self.solver, self.drive = spec, meta, solver, drive
+    def __init__(self, spec: RunSpec, meta: dict[str, Any], drive: str) -> None:
+        self.spec, self.meta, self.drive = spec, meta, drive
         with _warp_quiet():
-            self.model = build_model(spec, solver)
+            self.model = build_model(spec)
         self.current, self.records = 0, 0
         s, q, qd = spec.scenario, self.model.q[0], self.model.qd[0]
         # The steps start from the engine's own (float32) state; sample 0 is the spec's.
@@ -389,11 +455,8 @@ class _NewtonStepper(Stepper):
         # The start has no step yet: it repeats the friction of the first recorded step.
         rec[4, 0] = rec[4, 1]
         note_plate_tracking(meta, s, rec[2], np.concatenate(self.x_b))
-        meta["settings"] = {
-            "solver": self.solver,
-            "plate_drive": self.drive,
-            **_solver_settings(self.model.solver, self.solver),
-        }
+        meta["settings"] = _settings_in_force(self.model)
+        meta["plate_drive"] = self.drive
         if self.rule is not None:
             meta["coefficient_switches"] = self.switches
         return Trajectory(
@@ -408,11 +471,22 @@ class _NewtonStepper(Stepper):
         )
 
 
-def _solver_settings(solver: Any, name: str) -> dict[str, float | int]:
-    """The solver settings in force (those `TUNED_SETTINGS` may change)."""
-    if name == "xpbd":
+def _settings_in_force(nm: NewtonModel) -> dict[str, SettingValue]:
+    """The settings the solver in force reads, read back from it: XPBD's own (it reads
+    no shape gains), or SemiImplicit's shape gains (the block's shape; the plate's are
+    the same)."""
+    import newton
+
+    solver = nm.solver
+    if isinstance(solver, newton.solvers.SolverXPBD):
         return {
+            "solver": "xpbd",
             "iterations": int(solver.iterations),
             "rigid_contact_relaxation": float(solver.rigid_contact_relaxation),
+            "rigid_contact_con_weighting": bool(solver.rigid_contact_con_weighting),
         }
-    return {}
+    model, block_shape = nm.model, nm.model.body_shapes[BLOCK][0]
+    gains = {key: getattr(model, f"shape_material_{key}") for key in SHAPE_SETTINGS}
+    return {"solver": "semi_implicit"} | {
+        key: float(gain.numpy()[block_shape]) for key, gain in gains.items()
+    }

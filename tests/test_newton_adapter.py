@@ -29,14 +29,15 @@ from engine_cases import (
     solution,
 )
 
-from engines.newton_adapter import NewtonEngine
+from engines.newton_adapter import SETTINGS, SHAPE_SETTINGS, XPBD_SETTINGS, NewtonEngine
 from reference import Trajectory
 
 DT = 1e-5
 ENGINE = NewtonEngine()
 if not ENGINE.available():
     pytest.skip("newton is not installed (pip install -e '.[newton]')", allow_module_level=True)
-SEMI_IMPLICIT = NewtonEngine(solver="semi_implicit")
+#: Newton's SemiImplicit solver, at its defaults (a caller's settings).
+SEMI_IMPLICIT = {"solver": "semi_implicit"}
 TELEPORTED = NewtonEngine(plate_drive="pose")
 #: Relative speed under which a sample is at rest, as a fraction of the speed scale
 #: max(A omega_b, x_s omega_n) (~2 m/s): XPBD's held block moves with the plate to
@@ -151,7 +152,7 @@ def test_plate_drags_the_block_and_a_teleported_one_does_not(
     assert dragged.meta["plate_tracking_error_xs"] < 1e-6
 
     teleported = TELEPORTED.simulate(s, t_end=BREAKAWAY_T_END, dt=DT)
-    assert teleported.meta["settings"]["plate_drive"] == "pose"
+    assert teleported.meta["plate_drive"] == "pose"
     t_slip, got = first_breakaway(teleported, REST_FRACTION)
     assert t_slip == DT and got == 0.0
     assert max_error_xs(s, teleported) > 1.0
@@ -213,18 +214,77 @@ def test_semi_implicit_cannot_stick() -> None:
     half a surface period (measured; band 10 %), 200 times issue 14's bar for 20 periods.
     """
     s = STICK_SLIP
-    traj = SEMI_IMPLICIT.simulate(s, t_end=BREAKAWAY_T_END, dt=DT)
+    traj = ENGINE.simulate(
+        s, t_end=BREAKAWAY_T_END, dt=DT, profile="semi-implicit", settings=SEMI_IMPLICIT
+    )
     assert traj.meta["settings"]["solver"] == "semi_implicit"
     t_slip, held = first_breakaway(traj, REST_FRACTION)
     assert abs(t_slip / DT - 4) <= 1 and abs(held - 0.0603) < 1e-3, (t_slip, held)
     c = CONTINUOUS_STICK
-    creep = creep_xs(SEMI_IMPLICIT.simulate(c, t_end=0.5 * c.period_b, dt=DT))
+    semi = ENGINE.simulate(
+        c, t_end=0.5 * c.period_b, dt=DT, profile="semi-implicit", settings=SEMI_IMPLICIT
+    )
+    creep = creep_xs(semi)
     assert 0.9 * 2.34e-2 < creep < 1.1 * 2.34e-2, creep
 
 
+def test_declared_defaults_are_newtons() -> None:
+    """The declared defaults are what a new Newton user gets, read back from fresh
+    objects: a `SolverXPBD` on an empty model (its iterations, contact relaxation and
+    weighting) and a `ModelBuilder.ShapeConfig` (the penalty gains). One cannot be read
+    back: the solver, which a Newton user constructs (there is no default object); XPBD
+    is the one Newton's basic examples construct."""
+    import newton
+    import warp as wp
+
+    with wp.ScopedDevice("cpu"):
+        xpbd = newton.solvers.SolverXPBD(newton.ModelBuilder().finalize())
+    shape = newton.ModelBuilder.ShapeConfig()
+    assert set(SETTINGS) == {"solver", *XPBD_SETTINGS, *SHAPE_SETTINGS}
+    for key in XPBD_SETTINGS:
+        assert SETTINGS[key].default == getattr(xpbd, key), key
+    for key in SHAPE_SETTINGS:
+        assert SETTINGS[key].default == getattr(shape, key), key
+
+
+@pytest.mark.parametrize(
+    ("changed", "held"),
+    [
+        # XPBD with more passes, a fuller correction and no weighting: holds to 0.998 F_s
+        # where its defaults let go at 0.960 (`test_breakaway_from_rest`).
+        (
+            {
+                "iterations": 4,
+                "rigid_contact_relaxation": 0.9,
+                "rigid_contact_con_weighting": False,
+            },
+            0.99763,
+        ),
+        # SemiImplicit with a stiffer, less damped contact and a tenth of the friction gain:
+        # lets go at 0.258 F_s where its defaults do at 0.060 (`test_semi_implicit_cannot_stick`).
+        ({"solver": "semi_implicit", "ke": 1e4, "kd": 10.0, "kf": 90.0}, 0.25758),
+    ],
+)
+def test_changed_settings_reach_the_engine(changed: dict[str, float | str], held: float) -> None:
+    """Every setting changed, in two points (the solver's own ones and the shapes' gains,
+    each point read by one solver), is what the engine reads back (meta's settings: the
+    XPBD solver's attributes, the model's shape gains), and it changes how much static
+    friction holds before the first slip (measured; band 1e-3 F_s, as in
+    `test_breakaway_from_rest`)."""
+    assert all(changed[key] != SETTINGS[key].default for key in changed)
+    traj = ENGINE.simulate(
+        STICK_SLIP, t_end=BREAKAWAY_T_END, dt=DT, profile="changed", settings=changed
+    )
+    assert traj.meta["settings"] == {"solver": "xpbd"} | changed
+    _, got = first_breakaway(traj, REST_FRACTION)
+    assert abs(got - held) < 1e-3, got
+
+
 def test_bad_arguments() -> None:
-    with pytest.raises(ValueError, match="solver must be one of"):
-        NewtonEngine(solver="featherstone")
+    with pytest.raises(ValueError, match="setting solver must be one of"):
+        ENGINE.simulate(
+            STICK_SLIP, t_end=1e-3, dt=DT, profile="mine", settings={"solver": "featherstone"}
+        )
     with pytest.raises(ValueError, match="plate_drive must be one of"):
         NewtonEngine(plate_drive="joint")
 
