@@ -159,7 +159,8 @@ HC_SETTINGS = SettingsSpace(
 #: is kept: 10 times OpenSim's default accuracy on the stick-slip case for 6 times less
 #: than 1e-4 costs in a stick (``settings={"transition_velocity": 1e-4,
 #: "integrator_accuracy": 1e-7}`` is the accurate one). (These notes called OpenSim's
-#: default accuracy 1e-5; it is Simbody's 1e-3, the runs measured were at the default.)
+#: default accuracy 1e-5; it is Simbody's 1e-3, and the figures "at the default" are at
+#: 1e-3: the default profile's 3.7e-2 reproduces at 1e-3 in the tests.)
 HC_TUNED: dict[str, SettingValue] = {"transition_velocity": 1e-3, "integrator_accuracy": 1e-7}
 
 #: The settings an OpenSim user may change on the ``simbody-ecf`` model; the defaults are
@@ -204,7 +205,8 @@ ECF_SETTINGS = SettingsSpace(
 #: accuracy 1e-6 / 1e-8: 3.8e-3 / 1.6e-3). The settle velocity stays at its 0.01 m/s:
 #: 1e-3 gives 8.7e-2 and misses events, 0.1 gives 0.13. The viscosity below is
 #: 2 sqrt(5e5 N/m x 4.7e-4 kg), critical for the wiper's block. (These notes called the
-#: default accuracy 1e-5; it is Simbody's 1e-3, the runs measured were at the default.)
+#: default accuracy 1e-5; it is Simbody's 1e-3, and "OpenSim's defaults" are at 1e-3: their
+#: 1.26e-2 reproduces at 1e-3 in the tests.)
 ECF_TUNED: dict[str, SettingValue] = {
     "friction_elasticity": 5e5,
     "friction_viscosity": 30.66,
