@@ -11,9 +11,11 @@ The model (SI units, x along the plate, z up, plate top at z = 0), one `Multibod
   rest at x = 0: the spring acts on the block's absolute position), a prismatic-z joint
   on the carriage gives the block its normal freedom, and an actuator on it applies the
   load P downwards (gravity adds m g). The block cannot rotate;
-- contact is Drake's compliant point contact (`ContactModel.kPoint`, hydroelastic off)
-  between the sphere and a plate box; the block starts at the penetration where the
-  contact carries N = m g + P at rest, so nothing rings at t = 0.
+- contact is Drake's compliant point contact between the sphere and a plate box (the
+  geometries carry no hydroelastic properties, so Drake's default contact model,
+  hydroelastic with fallback, falls back to point contact: measured the same run as
+  ``"point"``, bit for bit); the block starts at the penetration where the contact
+  carries N = m g + P at rest, so nothing rings at t = 0.
 
 Two variants:
 
@@ -42,11 +44,18 @@ Samples are taken every dt (``Simulator.AdvanceTo(k dt)`` for every k, whatever
 the tangential and normal components of the point-pair contact force on the block from
 the plant's contact results (in discrete mode: those of the step that ended at the
 sample; the sample at t = 0 reports the rest load and no friction).
+
+Settings (`CONTINUOUS_SETTINGS`, `DISCRETE_SETTINGS`) are fields of Drake's own
+`MultibodyPlantConfig` and, for the
+continuous variant, of its `SimulatorConfig`, with their names and defaults, set by the
+plant's setters and `ApplySimulatorConfig`.
 """
 
 from __future__ import annotations
 
+import re
 from abc import abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
@@ -56,12 +65,13 @@ from numpy.typing import NDArray
 from reference import Scenario, Trajectory
 
 from .base import Capabilities, Engine, RunSpec, Stepper, note_plate_tracking
+from .settings import Setting, SettingsSpace, SettingValue
 
 __all__ = [
+    "CONTINUOUS_SETTINGS",
     "CONTINUOUS_TUNED",
+    "DISCRETE_SETTINGS",
     "DISCRETE_TUNED",
-    "ContinuousSettings",
-    "DiscreteSettings",
     "DrakeContinuous",
     "DrakeDiscrete",
 ]
@@ -83,51 +93,101 @@ PLATE_HALF_Y_Z = (0.05, 0.05)
 #: Penetration [m] at which the rest load is probed (continuous contact force is linear in
 #: the penetration at rest, so one probe gives the rest penetration exactly).
 PROBE_DEPTH = 1e-6
-#: Drake's default Stribeck stiction tolerance [m/s] (`MultibodyPlantConfig`), for the record.
-_DEFAULT_STICTION_TOLERANCE = 1e-4
+#: `SimulatorConfig`'s integration schemes (`GetIntegrationSchemes`) but ``"cenic"``, which
+#: refuses this model (it needs every body to have mass; the block's carriage has none).
+INTEGRATION_SCHEMES = (
+    "bogacki_shampine3",
+    "explicit_euler",
+    "implicit_euler",
+    "radau1",
+    "radau3",
+    "runge_kutta2",
+    "runge_kutta3",
+    "runge_kutta5",
+    "semi_explicit_euler",
+    "velocity_implicit_euler",
+)
 
+#: Settings both variants have (`MultibodyPlantConfig` fields).
+STICTION_TOLERANCE = Setting(
+    "stiction_tolerance",
+    1e-4,
+    "friction regularisation speed: continuous mode's Stribeck stiction speed v_s (a "
+    "stick creeps below it; smaller is stiffer and slower); in discrete mode that of "
+    "'tamsi' and 'lagged' ('sap' measured to ignore it); Drake accepts any speed > 0",
+    unit="m/s",
+    low=1e-8,
+    high=1e-2,
+    log=True,
+)
+PENETRATION_ALLOWANCE = Setting(
+    "penetration_allowance",
+    1e-3,
+    "penetration the plant's default contact stiffness and dissipation are sized for "
+    "(Drake accepts any length > 0)",
+    unit="m",
+    low=1e-8,
+    high=1e-1,
+    log=True,
+)
+CONTACT_MODEL = Setting(
+    "contact_model",
+    "hydroelastic_with_fallback",
+    "contact model; the geometries have no hydroelastic properties, so both choices are "
+    "point contact ('hydroelastic', which needs them, is not offered)",
+    choices=("point", "hydroelastic_with_fallback"),
+)
 
-@dataclass(frozen=True)
-class ContinuousSettings:
-    """Settings of a ``drake-continuous`` profile (None: Drake's default).
+#: The ``drake-continuous`` settings: `MultibodyPlantConfig` and `SimulatorConfig` fields
+#: with their defaults (`tests/test_drake_adapter.py` reads them back from fresh objects).
+CONTINUOUS_SETTINGS = SettingsSpace(
+    STICTION_TOLERANCE,
+    Setting(
+        "integration_scheme",
+        "runge_kutta3",
+        "the integrator (Drake's scheme names)",
+        choices=INTEGRATION_SCHEMES,
+    ),
+    Setting(
+        "accuracy",
+        1e-4,
+        "target accuracy of an error-controlled integrator (Drake accepts any > 0)",
+        low=1e-10,
+        high=1e-1,
+        log=True,
+    ),
+    Setting(
+        "use_error_control",
+        True,
+        "error-controlled steps; false: fixed steps of at most dt (the sampling)",
+    ),
+    PENETRATION_ALLOWANCE,
+    CONTACT_MODEL,
+)
+#: The ``drake-continuous`` settings that are `SimulatorConfig` fields (the others are
+#: `MultibodyPlantConfig`'s).
+SIMULATOR_FIELDS = ("integration_scheme", "accuracy", "use_error_control")
 
-    Attributes
-    ----------
-    stiction_tolerance : float or None
-        Stribeck stiction tolerance v_s [m/s] (`MultibodyPlant.set_stiction_tolerance`).
-    integrator : str or None
-        Integration scheme (`ResetIntegratorFromFlags` name).
-    accuracy : float or None
-        Target accuracy of the error-controlled integrator.
-    """
-
-    stiction_tolerance: float | None = None
-    integrator: str | None = None
-    accuracy: float | None = None
-
-
-@dataclass(frozen=True)
-class DiscreteSettings:
-    """Settings of a ``drake-discrete`` profile (None: Drake's default).
-
-    Attributes
-    ----------
-    approximation : str or None
-        Name of a `DiscreteContactApproximation` member (``"kTamsi"``, ``"kSap"``,
-        ``"kSimilar"``, ``"kLagged"``).
-    stiction_tolerance : float or None
-        Friction regularisation velocity [m/s] of the solver (TAMSI, Lagged).
-    point_stiffness : float or None
-        ``point_contact_stiffness`` of each geometry [N/m] (the pair's is half of it).
-    dissipation : float or None
-        ``hunt_crossley_dissipation`` of each geometry [s/m].
-    """
-
-    approximation: str | None = None
-    stiction_tolerance: float | None = None
-    point_stiffness: float | None = None
-    dissipation: float | None = None
-
+#: The ``drake-discrete`` settings: `MultibodyPlantConfig` fields with their defaults.
+DISCRETE_SETTINGS = SettingsSpace(
+    Setting(
+        "discrete_contact_approximation",
+        "lagged",
+        "the discrete contact model, and so the solver: 'tamsi' (the TAMSI solver) or one "
+        "of SAP's approximations 'sap', 'similar', 'lagged'",
+        choices=("tamsi", "sap", "similar", "lagged"),
+    ),
+    STICTION_TOLERANCE,
+    PENETRATION_ALLOWANCE,
+    CONTACT_MODEL,
+    Setting(
+        "sap_near_rigid_threshold",
+        1.0,
+        "SAP's near-rigid regime threshold (0 turns it off; Drake allows larger values, uncommon)",
+        low=0.0,
+        high=1.0,
+    ),
+)
 
 #: ``drake-continuous`` ``"tuned"`` profile; measured on the suite's native-stick-slip case
 #: (alpha 3, Omega 0.5, 2 periods, dt = 1e-5, max|x - x_ref| / x_s, this machine), where
@@ -144,29 +204,35 @@ class DiscreteSettings:
 #:   finish in 60 s. So v_s = 1e-5 is the cheapest setting below 1e-3 x_s.
 #: - Accuracy at v_s = 1e-5: RK3 1e-6 loses the stick (3.9e-2), 1e-7 converged (7.4e-4;
 #:   1e-8 7.5e-4). Implicit Euler 1e-6: 1.7e-2 in 17 k steps; Radau3 at 1e-6 did not
-#:   finish in 3 min (Newton on the stiff stick). Explicit RK3 at 1e-7 is kept.
+#:   finish in 3 min (Newton on the stiff stick). Explicit RK3 (the default scheme) at
+#:   1e-7 is kept.
 #: - Creep during a held stick (alpha 1.2, Omega 0.8, one period, max|x - x_plate|):
 #:   1.03e-3, 1.03e-4, 1.03e-5 x_s at v_s = 1e-3, 1e-4, 1e-5 -- linear in v_s, zero mean.
 #:   That period costs 650 k steps (28 s) at the tuned v_s: a stick is the stiffest phase.
 #: - Contact stiffness 1e6 N/m, dissipation 1 s/m instead of the defaults: no change
-#:   (8.3e-2 vs 8.4e-2 at default accuracy): the normal force stays N, so defaults stay.
-CONTINUOUS_TUNED = ContinuousSettings(
-    stiction_tolerance=1e-5, integrator="runge_kutta3", accuracy=1e-7
-)
+#:   (8.3e-2 vs 8.4e-2 at default accuracy): the normal force stays N, so the defaults
+#:   (sized by ``penetration_allowance``) stay; so does the contact model (both choices
+#:   are point contact here, the same run bit for bit).
+CONTINUOUS_TUNED: dict[str, SettingValue] = {"stiction_tolerance": 1e-5, "accuracy": 1e-7}
 #: ``drake-discrete`` ``"tuned"`` profile; measured on the stick-slip case (2 periods,
 #: dt = 1e-5, max|x - x_ref| / x_s against the reference with mu_s = mu_k, modes
 #: ``"kinetic"`` / ``"static"``):
 #:
-#: - approximation (Drake's default is kLagged, SAP solver): kLagged 1.7e-3 / 1.2e-3,
-#:   kTamsi 1.7e-3 / 2.4e-4 at 2.5x the speed; kSap 8.6e-2 / 1.8e-1 and kSimilar
+#: - approximation (Drake's default is lagged, SAP solver): lagged 1.7e-3 / 1.2e-3,
+#:   tamsi 1.7e-3 / 2.4e-4 at 2.5x the speed; sap 8.6e-2 / 1.8e-1 and similar
 #:   4.6e-2 / 1.0e-1 kick the block off the plate at every slip (normal force up to 110 N
 #:   against N = 0.70 N). TAMSI is kept.
 #: - stiction tolerance (TAMSI regularises friction below it): 1e-4 (default) 1.7e-3 /
 #:   2.4e-4, 1e-5 1.4e-3 / 1.7e-4, 1e-6 1.4e-3 / 1.7e-4: 1e-6 is kept.
-#: - point contact stiffness 1e6 .. 1e8 N/m and dissipation 10 s/m: no change (to 3
-#:   digits): the normal force stays N (no normal motion couples in), so the default
-#:   contact properties stay.
-DISCRETE_TUNED = DiscreteSettings(approximation="kTamsi", stiction_tolerance=1e-6)
+#: - point contact stiffness 1e6 .. 1e8 N/m and dissipation 10 s/m (set on the geometries
+#:   in place of the defaults ``penetration_allowance`` sizes): no change (to 3 digits):
+#:   the normal force stays N (no normal motion couples in), so the defaults stay; so do
+#:   the contact model (point contact either way) and ``sap_near_rigid_threshold`` (not
+#:   used by TAMSI).
+DISCRETE_TUNED: dict[str, SettingValue] = {
+    "discrete_contact_approximation": "tamsi",
+    "stiction_tolerance": 1e-6,
+}
 #: Steps of the rest settle of the discrete variant (the rest penetration is reached to
 #: ~1e-8 relative within 1 ms of default contact dynamics: 100 steps at dt = 1e-5).
 SETTLE_STEPS = 400
@@ -198,18 +264,29 @@ def _friction(scenario: Scenario, mode: str) -> tuple[float, float]:
     return mu, mu
 
 
+def _config_name(member: Any) -> str:
+    """The `MultibodyPlantConfig` string of a plant enum member: ``kHydroelasticWithFallback``
+    is ``"hydroelastic_with_fallback"``, ``kTamsi`` is ``"tamsi"``."""
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", member.name[1:]).lower()
+
+
+def _member(enum: Any, name: str) -> Any:
+    """The plant enum member of a `MultibodyPlantConfig` string (`_config_name`'s inverse)."""
+    return getattr(enum, "k" + name.title().replace("_", ""))
+
+
 def _build(
     scenario: Scenario,
     *,
     time_step: float,
     dt: float,
     friction: tuple[float, float],
-    stiction_tolerance: float | None = None,
-    approximation: str | None = None,
-    point_stiffness: float | None = None,
-    dissipation: float | None = None,
+    settings: Mapping[str, SettingValue],
 ) -> _Model:
-    """The plant, plate drive and load of ``scenario`` in one diagram."""
+    """The plant, plate drive and load of ``scenario`` in one diagram, the plant with the
+    plant settings of ``settings`` (set by the plant's setters that `MultibodyPlantConfig`'s
+    fields name: the config's own `AddMultibodyPlant` logs a deprecation warning for TAMSI
+    that the setter does not)."""
     from pydrake.geometry import AddContactMaterial, Box, ProximityProperties, Sphere
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import (
@@ -231,13 +308,15 @@ def _build(
     s = scenario
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step)
-    plant.set_contact_model(ContactModel.kPoint)
-    if stiction_tolerance is not None:
-        plant.set_stiction_tolerance(stiction_tolerance)
-    if approximation is not None:
+    plant.set_contact_model(_member(ContactModel, str(settings["contact_model"])))
+    plant.set_stiction_tolerance(settings["stiction_tolerance"])
+    plant.set_penetration_allowance(settings["penetration_allowance"])
+    if "discrete_contact_approximation" in settings:
+        approximation = str(settings["discrete_contact_approximation"])
         plant.set_discrete_contact_approximation(
-            getattr(DiscreteContactApproximation, approximation)
+            _member(DiscreteContactApproximation, approximation)
         )
+        plant.set_sap_near_rigid_threshold(settings["sap_near_rigid_threshold"])
     mass = PLATE_MASS_RATIO * s.mass
     plate_instance = plant.AddModelInstance("plate")
     block_instance = plant.AddModelInstance("block")
@@ -266,12 +345,7 @@ def _build(
 
     def proximity() -> Any:
         props = ProximityProperties()
-        AddContactMaterial(
-            dissipation=dissipation,
-            point_stiffness=point_stiffness,
-            friction=CoulombFriction(*friction),
-            properties=props,
-        )
+        AddContactMaterial(friction=CoulombFriction(*friction), properties=props)
         return props
 
     py, pz = PLATE_HALF_Y_Z
@@ -336,6 +410,24 @@ def _set_state(model: _Model, plant_context: Any, spec: RunSpec, z: float) -> No
     model.z_joint.set_translation_rate(plant_context, 0.0)
 
 
+def _plant_settings(plant: Any, spec: RunSpec) -> dict[str, SettingValue]:
+    """The point's plant settings in force: read back from the plant where it has a getter
+    (contact model, discrete approximation, SAP threshold), the point's values where Drake
+    reads none back (stiction tolerance, penetration allowance)."""
+    readers = {
+        "contact_model": lambda: _config_name(plant.get_contact_model()),
+        "discrete_contact_approximation": lambda: _config_name(
+            plant.get_discrete_contact_approximation()
+        ),
+        "sap_near_rigid_threshold": plant.get_sap_near_rigid_threshold,
+    }
+    return {
+        name: readers[name]() if name in readers else value
+        for name, value in spec.settings.items()
+        if name not in SIMULATOR_FIELDS
+    }
+
+
 class _DrakeEngine(Engine):
     """The run both variants share: build, start at rest on the contact, sample every dt."""
 
@@ -345,9 +437,15 @@ class _DrakeEngine(Engine):
     #: Continuous (0) or discrete (dt) plant.
     discrete: ClassVar[bool]
 
-    @abstractmethod
-    def _model(self, spec: RunSpec) -> _Model:
-        """The diagram for one run."""
+    def _model(self, spec: RunSpec, scenario: Scenario | None = None) -> _Model:
+        """The diagram for one run (of ``scenario`` in place of the run's, where given)."""
+        return _build(
+            spec.scenario if scenario is None else scenario,
+            time_step=spec.dt if self.discrete else 0.0,
+            dt=spec.dt,
+            friction=_friction(spec.scenario, spec.friction),
+            settings=spec.settings,
+        )
 
     @abstractmethod
     def _rest_z(self, model: _Model, spec: RunSpec) -> float:
@@ -357,7 +455,9 @@ class _DrakeEngine(Engine):
     def _configure(
         self, simulator: Any, model: _Model, spec: RunSpec, meta: dict[str, Any]
     ) -> None:
-        """Integrator settings of the profile (and what they are, into ``meta``)."""
+        """The simulator settings of ``spec.settings`` (and the settings in force, read back
+        from the plant and the simulator where Drake reports them, into
+        ``meta["settings"]``)."""
 
     def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
         return _DrakeStepper(self, spec, meta)
@@ -435,6 +535,8 @@ class DrakeContinuous(_DrakeEngine):
 
     name = "drake-continuous"
     discrete = False
+    settings_space = CONTINUOUS_SETTINGS
+    tuned_settings = CONTINUOUS_TUNED
     capabilities = Capabilities(
         native_static_kinetic=True,
         friction_modes=("native", "kinetic", "static"),
@@ -453,21 +555,6 @@ class DrakeContinuous(_DrakeEngine):
         ),
     )
 
-    def __init__(self, tuned: ContinuousSettings = CONTINUOUS_TUNED) -> None:
-        self.tuned = tuned
-
-    def _settings(self, spec: RunSpec) -> ContinuousSettings:
-        return self.tuned if spec.profile == "tuned" else ContinuousSettings()
-
-    def _model(self, spec: RunSpec) -> _Model:
-        return _build(
-            spec.scenario,
-            time_step=0.0,
-            dt=spec.dt,
-            friction=_friction(spec.scenario, spec.friction),
-            stiction_tolerance=self._settings(spec).stiction_tolerance,
-        )
-
     def _rest_z(self, model: _Model, spec: RunSpec) -> float:
         """The compliant normal force is k times the penetration at rest: probe it once."""
         context = model.diagram.CreateDefaultContext()
@@ -479,19 +566,27 @@ class DrakeContinuous(_DrakeEngine):
     def _configure(
         self, simulator: Any, model: _Model, spec: RunSpec, meta: dict[str, Any]
     ) -> None:
-        from pydrake.systems.analysis import ResetIntegratorFromFlags
+        """`ApplySimulatorConfig` with the point's `SimulatorConfig` fields, where they are
+        not the defaults: it replaces the integrator, and the new one lacks the initial
+        step target (1e-4 s) of the one a new `Simulator` has (measured: the same run at
+        dt <= 1e-4, another at dt = 4.8e-4), so the defaults keep a new user's integrator."""
+        from pydrake.systems.analysis import (
+            ApplySimulatorConfig,
+            ExtractSimulatorConfig,
+            SimulatorConfig,
+        )
 
-        settings = self._settings(spec)
-        integrator = simulator.get_mutable_integrator()
-        if settings.integrator is not None:
-            integrator = ResetIntegratorFromFlags(
-                simulator, settings.integrator, integrator.get_maximum_step_size()
-            )
-        if settings.accuracy is not None:
-            integrator.set_target_accuracy(settings.accuracy)
-        meta["integrator"] = type(integrator).__name__
-        meta["accuracy"] = integrator.get_target_accuracy()
-        meta["stiction_tolerance"] = settings.stiction_tolerance or _DEFAULT_STICTION_TOLERANCE
+        config = {name: spec.settings[name] for name in SIMULATOR_FIELDS}
+        if config != {name: CONTINUOUS_SETTINGS[name].default for name in SIMULATOR_FIELDS}:
+            ApplySimulatorConfig(SimulatorConfig(**config), simulator)
+        if simulator.get_integrator().get_fixed_step_mode():
+            # Drake reads back no scheme of a fixed-step integrator (it aborts), no accuracy
+            in_force: dict[str, Any] = {**config, "accuracy": None, "use_error_control": False}
+        else:
+            read = ExtractSimulatorConfig(simulator)
+            in_force = {name: getattr(read, name) for name in SIMULATOR_FIELDS}
+        in_force |= _plant_settings(model.plant, spec)
+        meta["settings"] = {name: in_force[name] for name in spec.settings}
 
 
 class DrakeDiscrete(_DrakeEngine):
@@ -499,6 +594,8 @@ class DrakeDiscrete(_DrakeEngine):
 
     name = "drake-discrete"
     discrete = True
+    settings_space = DISCRETE_SETTINGS
+    tuned_settings = DISCRETE_TUNED
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static"),
@@ -512,35 +609,13 @@ class DrakeDiscrete(_DrakeEngine):
         ),
     )
 
-    def __init__(self, tuned: DiscreteSettings = DISCRETE_TUNED) -> None:
-        self.tuned = tuned
-
-    def _settings(self, spec: RunSpec) -> DiscreteSettings:
-        return self.tuned if spec.profile == "tuned" else DiscreteSettings()
-
-    def _model(self, spec: RunSpec) -> _Model:
-        return self._build(spec.scenario, spec)
-
-    def _build(self, scenario: Scenario, spec: RunSpec) -> _Model:
-        settings = self._settings(spec)
-        return _build(
-            scenario,
-            time_step=spec.dt,
-            dt=spec.dt,
-            friction=_friction(spec.scenario, spec.friction),
-            stiction_tolerance=settings.stiction_tolerance,
-            approximation=settings.approximation,
-            point_stiffness=settings.point_stiffness,
-            dissipation=settings.dissipation,
-        )
-
     def _rest_z(self, model: _Model, spec: RunSpec) -> float:
         """Settle the block on a plate at rest: the discrete contact force at rest depends on
         the solver, so the rest penetration is found by stepping, not probed."""
         from pydrake.systems.analysis import Simulator
 
         still_s = spec.scenario.replace(amplitude=0.0)
-        still = self._build(still_s, spec)
+        still = self._model(spec, still_s)
         simulator = Simulator(still.diagram)
         plant_context = still.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
         rest = replace(spec, scenario=still_s, x0=0.0, v0=0.0, friction="kinetic", record_every=1)
@@ -551,6 +626,5 @@ class DrakeDiscrete(_DrakeEngine):
     def _configure(
         self, simulator: Any, model: _Model, spec: RunSpec, meta: dict[str, Any]
     ) -> None:
-        settings = self._settings(spec)
-        meta["approximation"] = model.plant.get_discrete_contact_approximation().name
-        meta["stiction_tolerance"] = settings.stiction_tolerance or _DEFAULT_STICTION_TOLERANCE
+        meta["settings"] = _plant_settings(model.plant, spec)
+        meta["discrete_contact_solver"] = _config_name(model.plant.get_discrete_contact_solver())

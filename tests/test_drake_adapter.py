@@ -24,7 +24,13 @@ from engine_cases import (
 )
 
 from engines import REGISTRY
-from engines.drake_adapter import ContinuousSettings, DrakeContinuous, DrakeDiscrete
+from engines.drake_adapter import (
+    CONTINUOUS_SETTINGS,
+    DISCRETE_SETTINGS,
+    SIMULATOR_FIELDS,
+    DrakeContinuous,
+    DrakeDiscrete,
+)
 from reference import Scenario
 
 DT = 1e-5
@@ -95,8 +101,8 @@ def test_stribeck_stick_is_a_creep(stiction_tolerance: float) -> None:
     with the friction and does not accumulate (end of period ~1e-6 .. 1e-9 x_s).
     """
     s, t_end = CONTINUOUS_STICK, CONTINUOUS_STICK.period_b
-    engine = DrakeContinuous(ContinuousSettings(stiction_tolerance, "runge_kutta3", 1e-7))
-    traj = engine.simulate(s, t_end=t_end, dt=DT)
+    point = {"stiction_tolerance": stiction_tolerance, "accuracy": 1e-7}  # RK3, the default
+    traj = DrakeContinuous().simulate(s, t_end=t_end, dt=DT, profile="creep", settings=point)
     assert traj.ok, traj.message
     creep = creep_xs(traj)
     print(f"v_s = {stiction_tolerance:g}: creep max|x - x_plate| = {creep:.3g} x_s")
@@ -179,3 +185,57 @@ def test_discrete_solver_ignores_the_static_coefficient(profile: str) -> None:
     # Measured max|f| = (1 + 3e-13) F_k (TAMSI) and (1 - 1.5e-9) F_k (lagged); F_s is
     # 1.5 F_k, so 1e-8 of headroom tells the two bounds apart by far.
     assert np.max(np.abs(both.friction)) <= s.F_k * (1 + 1e-8)
+
+
+def test_declared_defaults_are_drakes() -> None:
+    """The declared defaults are what a new Drake user gets: the fields of a fresh
+    `MultibodyPlantConfig` ("field names and defaults match MultibodyPlant's defaults
+    exactly", its docs) and `SimulatorConfig`, and where the plant and simulator have
+    getters, those of a fresh plant of each kind and of a fresh `Simulator`'s integrator
+    (the stiction tolerance and penetration allowance have none: the config's only)."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlantConfig
+    from pydrake.systems.analysis import ExtractSimulatorConfig, Simulator, SimulatorConfig
+    from pydrake.systems.framework import DiagramBuilder
+
+    from engines.drake_adapter import _config_name
+
+    plant_config, simulator_config = MultibodyPlantConfig(), SimulatorConfig()
+    for space in (CONTINUOUS_SETTINGS, DISCRETE_SETTINGS):
+        for name, value in space.defaults().items():
+            config = simulator_config if name in SIMULATOR_FIELDS else plant_config
+            assert getattr(config, name) == value, name
+    for time_step, space in ((0.0, CONTINUOUS_SETTINGS), (DT, DISCRETE_SETTINGS)):
+        builder = DiagramBuilder()
+        plant, _ = AddMultibodyPlantSceneGraph(builder, time_step)
+        plant.Finalize()
+        assert _config_name(plant.get_contact_model()) == space["contact_model"].default
+        if time_step:
+            approximation = _config_name(plant.get_discrete_contact_approximation())
+            assert approximation == space["discrete_contact_approximation"].default
+            threshold = plant.get_sap_near_rigid_threshold()
+            assert threshold == space["sap_near_rigid_threshold"].default
+        else:
+            in_force = ExtractSimulatorConfig(Simulator(builder.Build()))
+            for name in SIMULATOR_FIELDS:
+                assert getattr(in_force, name) == space[name].default, name
+
+
+def test_changed_settings_reach_drake() -> None:
+    """A point's settings are the ones in force, read back from Drake (meta["settings"]),
+    and change the run: continuous, another integrator at another accuracy; discrete,
+    another approximation (and the solver with it; the SAP threshold is read back though
+    TAMSI does not use it). Short runs (5 ms)."""
+    s, t_end = STICK_SLIP, 5e-3
+    continuous = {"integration_scheme": "runge_kutta5", "accuracy": 1e-6, "contact_model": "point"}
+    discrete = {"discrete_contact_approximation": "tamsi", "sap_near_rigid_threshold": 0.5}
+    for engine, point in ((DrakeContinuous(), continuous), (DrakeDiscrete(), discrete)):
+        default = engine.simulate(s, t_end=t_end, dt=DT, friction="kinetic", profile="default")
+        changed = engine.simulate(
+            s, t_end=t_end, dt=DT, friction="kinetic", profile="changed", settings=point
+        )
+        assert default.ok and changed.ok
+        assert changed.meta["settings"] == engine.settings_space.point(point)
+        assert default.meta["settings"] == engine.settings_space.defaults()
+        assert not np.array_equal(changed.x, default.x), engine.name
+    assert changed.meta["discrete_contact_solver"] == "tamsi"
+    assert default.meta["discrete_contact_solver"] == "sap"  # lagged is a SAP approximation
