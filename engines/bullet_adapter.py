@@ -43,6 +43,9 @@ points (`getContactPoints`: the two lateral friction forces along their directio
 the sign flipped to give the force on the block; Bullet reports the force on the plate),
 the normal force is the sum of the points' normal forces.
 
+Settings (`SETTINGS`): the solver's (`setPhysicsEngineParameter`) and the links'
+damping (`changeDynamics`), with PyBullet's names and a new client's values.
+
 Friction modes: ``"kinetic"`` and ``"static"`` keep one coefficient. ``"switch"`` emulates
 the paper's law (eqs. 1, 15) by switching the block's coefficient with
 ``changeDynamics(lateralFriction=...)`` before each step, with a predictive check of the
@@ -72,10 +75,12 @@ from .base import (
     explicit_spring_switch,
     note_plate_tracking,
 )
+from .settings import Setting, SettingsSpace, SettingValue
 
 __all__ = [
     "CONTACT_SLOP",
-    "TUNED_BODY_SETTINGS",
+    "SETTINGS",
+    "TUNED_SETTINGS",
     "BulletEngine",
     "BulletModel",
     "build_model",
@@ -96,47 +101,108 @@ PLATE_FORCE_MARGIN = 1e3
 #: getter does not report it): the rest penetration of a resting contact, measured 1.0e-5.
 CONTACT_SLOP = 1e-5
 
-#: Body settings of the ``"tuned"`` profile, given to `changeDynamics` for the block and
-#: plate links (``"default"`` keeps PyBullet's). Bullet's multibody damping is a drag
+#: PyBullet's constraint solvers (``constraintSolverType``: the ``CONSTRAINT_SOLVER_*``
+#: constants, by their lower-case suffix).
+CONSTRAINT_SOLVERS = ("lcp_si", "lcp_pgs", "lcp_dantzig")
+#: The links' velocity damping a new multibody has: btMultiBody's 0.04f, a float literal
+#: (measured: changeDynamics with 0.04 changes the run, with float32(0.04) it does not).
+MULTIBODY_DAMPING = 0.03999999910593033
+
+#: The settings a PyBullet user may change on this model, with a new client's values:
+#: numSolverIterations is read back (`getPhysicsEngineParameters`); the others are not
+#: reported by PyBullet and are those its physics server sets (contactERP 0.08,
+#: frictionERP 0.2, warmStartingFactor 0.1, the sequential-impulse solver, cone friction)
+#: and btMultiBody's damping; setting each to its declared value gives a new client's run
+#: bit for bit (the golden runs; measured where changing it shows: contactERP 0 and 0.8,
+#: enableConeFriction 0, linearDamping 0.04 in double precision all change the run).
+#: ``fixedTimeStep`` is the run's dt; erp (non-contact), solverResidualThreshold and
+#: numSubSteps are not declared (no joint constraint here; the explicit spring force is
+#: applied once per ``stepSimulation``, so sub-steps would break its timing).
+SETTINGS = SettingsSpace(
+    Setting("numSolverIterations", 50, "solver sweeps over the constraint rows", low=1, high=1000),
+    Setting(
+        "constraintSolverType",
+        "lcp_si",
+        "the constraint solver: sequential impulse, or an MLCP with PGS or Dantzig "
+        "(measured: lcp_pgs diverges here, lcp_dantzig gives lcp_si's run)",
+        choices=CONSTRAINT_SOLVERS,
+    ),
+    Setting("contactERP", 0.08, "contact error reduction per step", low=0.0, high=1.0),
+    Setting("frictionERP", 0.2, "friction error reduction per step", low=0.0, high=1.0),
+    Setting("enableConeFriction", True, "implicit cone friction (false: pyramid rows)"),
+    Setting(
+        "warmStartingFactor",
+        0.1,
+        "share of the last step's impulses to start from",
+        low=0.0,
+        high=1.0,
+    ),
+    Setting(
+        "linearDamping",
+        MULTIBODY_DAMPING,
+        "every link's drag m v (d + d |v|), a term the paper's system lacks",
+        unit="1/s",
+        low=0.0,
+        high=1.0,
+    ),
+    Setting(
+        "angularDamping",
+        MULTIBODY_DAMPING,
+        "every link's rotational drag (no effect here: the links cannot rotate)",
+        unit="1/s",
+        low=0.0,
+        high=1.0,
+    ),
+)
+#: The settings given to `setPhysicsEngineParameter` (the others go to `changeDynamics`).
+ENGINE_PARAMETERS = tuple(name for name in SETTINGS if not name.endswith("Damping"))
+
+#: The ``"tuned"`` profile's changes to `SETTINGS`. Bullet's multibody damping is a drag
 #: m v (d + d |v|) on every link, d = 0.04 by default, which the paper's system does not
 #: have. Measured at dt = 1e-5: a frictionless spring oscillation loses 0.80 % of its
 #: amplitude in 20 natural periods with the default, 4e-6 with 0; one coefficient
 #: (eta = 1, where the engine's friction is the paper's law) errs 5.1e-4 x_s with the
 #: default, 1.2e-5 x_s with 0. On the stick-slip case the switch's first-order error
 #: dominates and the drag happens to cancel a little of it (1.22e-3 against 1.32e-3 x_s).
-TUNED_BODY_SETTINGS: dict[str, float] = {"linearDamping": 0.0, "angularDamping": 0.0}
+#: The angular damping goes with it (no effect: the links do not rotate).
+#:
+#: The solver settings keep their defaults. Measured on the stick-slip case (dt 1e-5 and
+#: 1e-4) and the reversal case (dt 1e-5), every one of these gives the defaults'
+#: trajectories to 1e-6 relative or better: numSolverIterations 1, 10, 50 (default), 100;
+#: solverResidualThreshold 0 (default 1e-7); enableConeFriction 0 and 1; frictionERP 0
+#: (default 0.2); contactERP and erp 0; warmStartingFactor 0 and 1 (default 0.1);
+#: contactSlop 0 (block started at z = 0). One resting contact of constant normal force
+#: against a motor-held plate is solved exactly in the first solver sweep; restitution
+#: is 0 by default.
+TUNED_SETTINGS: dict[str, SettingValue] = {"linearDamping": 0.0, "angularDamping": 0.0}
 
-#: Engine parameters (`setPhysicsEngineParameter`): both profiles set only
-#: ``fixedTimeStep = dt``. Measured on the stick-slip case (dt 1e-5 and 1e-4) and the
-#: reversal case (dt 1e-5), every one of these gives the defaults' trajectories to 1e-6
-#: relative or better, so the defaults are kept:
-#: numSolverIterations 1, 10, 50 (default), 100; solverResidualThreshold 0 (default 1e-7);
-#: enableConeFriction 0 and 1; frictionERP 0 (default 0.2); contactERP and erp 0;
-#: warmStartingFactor 0 and 1 (default 0.1); contactSlop 0 (block started at z = 0).
-#: One resting contact of constant normal force against a motor-held plate is solved
-#: exactly in the first solver sweep; restitution is 0 by default.
+
+@contextmanager
+def _silenced(fd: int) -> Iterator[None]:
+    """File descriptor ``fd`` (1 or 2) points at /dev/null inside the block: for what
+    PyBullet's C++ prints there (C's buffers are flushed there before it is restored)."""
+    (sys.stdout if fd == 1 else sys.stderr).flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+            ctypes.CDLL(None).fflush(None)
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
 
 
 def _pybullet() -> Any:
     """The pybullet module, imported with its "pybullet build time" banner silenced.
 
     The banner is a C ``printf`` to stderr at import, which would land in the middle of a
-    CLI's progress bar; file descriptor 2 points at /dev/null during the import (C's
-    buffers flushed there before it is restored).
+    CLI's progress bar; it goes to /dev/null (`_silenced`).
     """
     if "pybullet" in sys.modules:
         return sys.modules["pybullet"]
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "wb") as null:
-            os.dup2(null.fileno(), 2)
-            import pybullet
-
-            ctypes.CDLL(None).fflush(None)
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
+    with _silenced(2):
+        import pybullet
     return pybullet
 
 
@@ -196,7 +262,7 @@ def _multibody(
 def build_model(spec: RunSpec) -> BulletModel:
     """The plate and block of ``spec.scenario`` in a fresh ``DIRECT`` physics client.
 
-    The client has the settings of ``spec.profile`` and ``fixedTimeStep = spec.dt``; the
+    The client has ``spec.settings`` and ``fixedTimeStep = spec.dt``; the
     plate is at x_b(0) with velocity x_b'(0), the block at the run's start resting on it
     with the coefficient of ``spec.friction`` (the one a switch starts with). The caller
     owns the client and must disconnect it.
@@ -207,7 +273,8 @@ def build_model(spec: RunSpec) -> BulletModel:
     client = int(p.connect(p.DIRECT))
     kw = {"physicsClientId": client}
     p.setGravity(0.0, 0.0, -s.gravity, **kw)
-    p.setPhysicsEngineParameter(fixedTimeStep=spec.dt, **kw)
+    with _silenced(1):  # another solver than the default prints its name to stdout
+        p.setPhysicsEngineParameter(fixedTimeStep=spec.dt, **_engine_parameters(p, spec), **kw)
 
     # Long enough that the block stays over the plate however far the plate moves.
     half_x = 2.0 * (s.amplitude + 20.0 * s.x_s) + 4.0 * BLOCK_HALF
@@ -231,8 +298,13 @@ def build_model(spec: RunSpec) -> BulletModel:
     p.changeDynamics(block, model.BLOCK_X, lateralFriction=spec.mu_start, **kw)
     for body, link in ((plate, model.PLATE_LINK), (block, model.BLOCK_Z), (block, model.BLOCK_X)):
         p.changeDynamics(body, link, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, **kw)
-        if spec.profile == "tuned":
-            p.changeDynamics(body, link, **TUNED_BODY_SETTINGS, **kw)
+        p.changeDynamics(
+            body,
+            link,
+            linearDamping=spec.settings["linearDamping"],
+            angularDamping=spec.settings["angularDamping"],
+            **kw,
+        )
     for joint in (model.BLOCK_Z, model.BLOCK_X):  # the default motors would hold the block
         p.setJointMotorControl2(block, joint, p.VELOCITY_CONTROL, force=0.0, **kw)
 
@@ -241,6 +313,16 @@ def build_model(spec: RunSpec) -> BulletModel:
     p.resetJointState(block, model.BLOCK_Z, -CONTACT_SLOP, 0.0, **kw)
     p.resetJointState(block, model.BLOCK_X, spec.x0, spec.v0, **kw)
     return model
+
+
+def _engine_parameters(p: Any, spec: RunSpec) -> dict[str, Any]:
+    """The `setPhysicsEngineParameter` keywords of ``spec.settings`` (the solver by its
+    constant, the flag as an integer)."""
+    values: dict[str, Any] = {name: spec.settings[name] for name in ENGINE_PARAMETERS}
+    solver = str(values["constraintSolverType"]).upper()
+    values["constraintSolverType"] = getattr(p, f"CONSTRAINT_SOLVER_{solver}")
+    values["enableConeFriction"] = int(values["enableConeFriction"])
+    return values
 
 
 def _contact_forces(p: Any, model: BulletModel) -> tuple[float, float, int]:
@@ -262,6 +344,8 @@ class BulletEngine(Engine):
     name = "pybullet"
     package = "pybullet"
     distribution = "pybullet"
+    settings_space = SETTINGS
+    tuned_settings = TUNED_SETTINGS
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static", "switch"),
@@ -392,9 +476,9 @@ class _BulletStepper(Stepper):
         note_plate_tracking(meta, s, x_b, s.plate_position(t))
         meta["normal_min"], meta["normal_max"] = float(normal.min()), float(normal.max())
         meta["contact_points_min"] = int(self.points_min)
-        meta["settings"] = dict(p.getPhysicsEngineParameters(physicsClientId=self.model.client))
-        if spec.profile == "tuned":
-            meta["settings"].update(TUNED_BODY_SETTINGS)
+        # PyBullet reads back only the iterations of these; the rest are the point's
+        read = p.getPhysicsEngineParameters(physicsClientId=self.model.client)
+        meta["settings"] = {**spec.settings, "numSolverIterations": read["numSolverIterations"]}
         if self.rule is not None:
             meta["coefficient_switches"] = self.switches
         return Trajectory(

@@ -22,7 +22,7 @@ from engine_cases import (
     reference_kinds,
 )
 
-from engines.bullet_adapter import BulletEngine, build_model
+from engines.bullet_adapter import SETTINGS, BulletEngine, build_model
 from reference import Scenario, Trajectory
 
 pybullet = pytest.importorskip("pybullet")
@@ -220,3 +220,41 @@ def test_import_banner_is_silenced() -> None:
     assert done.returncode == 0, done.stderr
     assert "build time" not in done.stderr + done.stdout
     assert done.stderr.strip() == "after"
+
+
+def test_declared_defaults_are_pybullets() -> None:
+    """The declared defaults are a new PyBullet client's. PyBullet reads back only
+    numSolverIterations (`getPhysicsEngineParameters`, checked here on a fresh client);
+    the others it does not report, so they are the values of its source, set by the
+    physics server when it makes the world (contactERP 0.08, frictionERP 0.2,
+    warmStartingFactor 0.1, the sequential-impulse solver, cone friction: the solver mode
+    lacks SOLVER_DISABLE_IMPLICIT_CONE_FRICTION) and by btMultiBody (damping 0.04f). The
+    adapter sets them all on every run, and the golden runs of the code before it did
+    (which set none) are reproduced bit for bit."""
+    cid = pybullet.connect(pybullet.DIRECT)
+    try:
+        read = pybullet.getPhysicsEngineParameters(physicsClientId=cid)
+    finally:
+        pybullet.disconnect(physicsClientId=cid)
+    assert read["numSolverIterations"] == SETTINGS["numSolverIterations"].default
+    assert SETTINGS["linearDamping"].default == float(np.float32(0.04))  # a C++ 0.04f
+
+
+def test_changed_settings_reach_pybullet(capfd: pytest.CaptureFixture[str]) -> None:
+    """A changed setting is the engine's: one solver iteration is read back and changes
+    the run (measured 7.2e-7 x_s in 5 ms), so does the pyramid friction (1.1e-7 x_s) and
+    the drag off (1.1e-4 x_s); the MLCP PGS solver diverges on this model (a failed run,
+    measured) and prints nothing (PyBullet's "switched solver" line is silenced)."""
+    s, t_end = STICK_SLIP, 5e-3
+    default = ENGINE.simulate(s, t_end=t_end, dt=DT, profile="default")
+    changes = ({"numSolverIterations": 1}, {"enableConeFriction": False}, {"linearDamping": 0.0})
+    for point in changes:
+        changed = ENGINE.simulate(s, t_end=t_end, dt=DT, profile="changed", settings=point)
+        assert changed.ok and not np.array_equal(changed.x, default.x), point
+        assert changed.meta["settings"] == SETTINGS.point(point)
+    capfd.readouterr()
+    pgs = ENGINE.simulate(
+        s, t_end=t_end, dt=DT, profile="pgs", settings={"constraintSolverType": "lcp_pgs"}
+    )
+    assert not pgs.ok and "diverged" in pgs.message
+    assert capfd.readouterr() == ("", "")
