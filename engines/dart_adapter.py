@@ -16,10 +16,11 @@ The model, in SI units (x along the plate, y up, gravity (0, -g, 0), plate top a
   load P (a joint force on the y DoF, set before every step: `World.step` clears forces
   and commands after each step);
 - the spring is -k x on the block's x DoF (rest position 0). ``"tuned"`` applies it as a
-  joint force set before each step from the current position; ``"default"`` uses DART's
-  own spring element (``setSpringStiffness``/``setRestPosition``), what a new user
-  reaches for. DART integrates joint springs implicitly (the force acts at the position
-  the step ends at, -k (x + dt v*)), which damps the oscillation numerically by
+  joint force set before each step from the current position (setting ``spring =
+  "force"``); ``"default"`` uses DART's own spring element
+  (``setSpringStiffness``/``setRestPosition``, ``"joint"``), what a new user reaches for.
+  DART integrates joint springs implicitly (the force acts at the position the step ends
+  at, -k (x + dt v*)), which damps the oscillation numerically by
   zeta = k dt / (2 m omega_n) (3e-3 at dt = 1e-5: measured 3 % amplitude lost in two
   free natural periods, none with the applied force). On the stick-slip case at
   dt = 1e-5 that is 2.4e-2 x_s of error against 1.3e-3 x_s (1e-4: 0.20 against
@@ -63,11 +64,14 @@ Found in dartpy 6.20 and worked around (both are modelling findings):
   `World` then falls back silently to its secondary PGS solver, whose answer is exact
   here (friction at mu N to rounding, no creep); with the fallback removed the block
   falls through the plate. Both profiles keep this default (see `TUNED_SETTINGS`).
+
+Not a setting: DART's contact error reduction (ERP), a static of ``ContactConstraint``
+(global to the process, and not bound in dartpy 6.20).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -77,8 +81,15 @@ import numpy as np
 from reference import Scenario, Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper, note_plate_tracking
+from .settings import Setting, SettingsSpace, SettingValue
 
-__all__ = ["TUNED_SETTINGS", "DartEngine", "DartModel", "build_model"]
+__all__ = ["SETTINGS", "TUNED_SETTINGS", "DartEngine", "DartModel", "build_model"]
+
+#: The ``lcp_solver`` choices by DART's type names of the primary and secondary solver.
+_LCP_SOLVERS = {
+    ("DantzigBoxedLcpSolver", "PgsBoxedLcpSolver"): "dantzig_pgs",
+    ("PgsBoxedLcpSolver", None): "pgs",
+}
 
 #: Block size and plate thickness [m]. Without rotation and with a flat contact the sizes
 #: do not enter the dynamics; 1 cm is a wiper lip's scale.
@@ -86,6 +97,41 @@ BLOCK_SIZE = 1e-2
 #: Plate mass [kg]. The VELOCITY-actuated plate is kinematic, so its mass does not enter
 #: (measured: 1 kg and 1000 kg give bit-identical runs); it only has to be positive.
 PLATE_MASS = 1.0
+
+#: The settings a dartpy user may change on this model, with a new `World`'s values (read
+#: back in `tests/test_dart_adapter.py`) and, for the spring, DART's own joint spring.
+SETTINGS = SettingsSpace(
+    Setting(
+        "spring",
+        "joint",
+        "the spring -k x: 'joint' (DART's joint spring, integrated implicitly) or 'force' "
+        "(a joint force set before each step from the position)",
+        choices=("joint", "force"),
+    ),
+    Setting(
+        "lcp_solver",
+        "dantzig_pgs",
+        "the contacts' boxed LCP solvers: 'dantzig_pgs' (Dantzig, falling back to PGS "
+        "where it fails: here every step) or 'pgs' alone (measured: the same run at "
+        "dt = 1e-5, a failed one at 1e-4); Dantzig alone, which fails here, is not offered",
+        choices=("dantzig_pgs", "pgs"),
+    ),
+    Setting(
+        "pgs_max_iteration",
+        30,
+        "the PGS solver's iterations (PgsBoxedLcpSolverOption.mMaxIteration)",
+        low=1,
+        high=1000,
+    ),
+    Setting(
+        "collision_detector",
+        "fcl",
+        "the collision detector (FCL with primitive shapes, DART's, ODE's or Bullet's)",
+        choices=("fcl", "dart", "ode", "bullet"),
+    ),
+    Setting("split_impulse", False, "position correction by split impulses"),
+    Setting("deactivation", True, "sleeping: bodies slower than DART's thresholds are put to rest"),
+)
 
 #: Settings of the ``"tuned"`` profile; ``"default"`` keeps `dart.simulation.World()`'s
 #: and DART's joint spring. Only the spring model changes; every other option was measured
@@ -107,7 +153,7 @@ PLATE_MASS = 1.0
 #:   the block rests at y = h / 2 exactly);
 #: - deactivation (sleeping, on by default): bit-identical, also over a full surface
 #:   period of the paper's wiper case (1.4e5 steps, slow plate reversals).
-TUNED_SETTINGS: dict[str, Any] = {
+TUNED_SETTINGS: dict[str, SettingValue] = {
     # The applied force -k x (symplectic Euler, energy-conserving) instead of DART's
     # implicit joint spring (numerically damped): 1.3e-3 against 2.4e-2 x_s at dt = 1e-5.
     "spring": "force",
@@ -130,10 +176,6 @@ class DartModel:
     dofs: tuple[Any, Any, Any]
 
 
-def _spring_model(spec: RunSpec) -> str:
-    return str(TUNED_SETTINGS["spring"]) if spec.profile == "tuned" else "joint"
-
-
 def _box(body: Any, size: list[float], offset: list[float], mu: float) -> Any:
     """A box shape on ``body`` that collides, with friction coefficient ``mu``."""
     import dartpy as dart
@@ -149,7 +191,7 @@ def _box(body: Any, size: list[float], offset: list[float], mu: float) -> Any:
 def build_model(spec: RunSpec) -> DartModel:
     """The plate, block and spring of ``spec.scenario`` in a fresh world.
 
-    The world has the settings of ``spec.profile``, the block the state of the run's
+    The world has ``spec.settings`` (`_configure`), the block the state of the run's
     start and the coefficient of ``spec.friction`` (the one a switch starts with); the
     plate's velocity command and the load are left for the stepping loop to set.
     """
@@ -158,6 +200,7 @@ def build_model(spec: RunSpec) -> DartModel:
     s, h = spec.scenario, BLOCK_SIZE
     world = dart.simulation.World()
     world.setTimeStep(spec.dt)
+    _configure(world, spec.settings)
     world.setGravity([0.0, -s.gravity, 0.0])
 
     plate = dart.dynamics.Skeleton("plate")
@@ -178,7 +221,7 @@ def build_model(spec: RunSpec) -> DartModel:
     block_aspect = _box(block_body, [h, h, h], [0.0, 0.0, 0.0], spec.mu_start)
     block_joint.setPositions([spec.x0, h / 2])
     block_joint.setVelocities([spec.v0, 0.0])
-    spring = _spring_model(spec)
+    spring = str(spec.settings["spring"])
     if spring == "joint":
         block_joint.setSpringStiffness(0, s.stiffness)
         block_joint.setRestPosition(0, 0.0)
@@ -188,6 +231,26 @@ def build_model(spec: RunSpec) -> DartModel:
     dofs = (plate.getDof(0), block.getDof(0), block.getDof(1))
     aspects = (block_aspect, plate_aspect)
     return DartModel(world, plate_joint, block, block_joint, aspects, spring, dofs)
+
+
+def _configure(world: Any, settings: Mapping[str, SettingValue]) -> None:
+    """Give a new ``world`` the solver settings of ``settings``. A new world has Dantzig
+    with a PGS fallback; for PGS alone its PGS solver becomes the primary one (dartpy 6.20
+    binds no constructor of either)."""
+    import dartpy as dart
+
+    solver = world.getConstraintSolver()
+    pgs = solver.getSecondaryBoxedLcpSolver()
+    pgs.setOption(dart.constraint.PgsBoxedLcpSolverOption(settings["pgs_max_iteration"]))
+    if settings["lcp_solver"] == "pgs":
+        solver.setSecondaryBoxedLcpSolver(None)
+        solver.setBoxedLcpSolver(pgs)
+    detector = str(settings["collision_detector"]).upper()
+    world.setCollisionDetector(getattr(dart.simulation.CollisionDetectorType, detector))
+    solver.setSplitImpulseEnabled(settings["split_impulse"])
+    deactivation = world.getDeactivationOptions()
+    deactivation.mEnabled = settings["deactivation"]
+    world.setDeactivationOptions(deactivation)
 
 
 def _unconstrained_velocity(spec: RunSpec, spring: str) -> Callable[[float, float], float]:
@@ -244,6 +307,8 @@ class DartEngine(Engine):
     name = "dart"
     package = "dartpy"
     distribution = "dartpy"
+    settings_space = SETTINGS
+    tuned_settings = TUNED_SETTINGS
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static", "switch"),
@@ -300,6 +365,8 @@ class _DartStepper(Stepper):
         # x, v, x_plate, v_plate, friction, normal of each sample; the start's forces are
         # the first step's (filled in by `trajectory`)
         self.out = [[spec.x0, spec.v0, plate.getPosition(), plate.getVelocity(), 0.0, 0.0]]
+        #: The first sample where DART's LCP solver failed (a failed run), or None.
+        self.solver_failed_at: float | None = None
 
     def advance(self, records: int) -> None:
         spec, model = self.spec, self.model
@@ -327,6 +394,10 @@ class _DartStepper(Stepper):
                 step()
                 x = block_x.getPosition()
             f_x, f_y = block.getConstraintForces().tolist()
+            if f_y == 0.0 and self.solver_failed_at is None:
+                # contacts found, no normal impulse: the solver failed and DART zeroed them
+                if model.world.getLastCollisionResult().getNumContacts():
+                    self.solver_failed_at = (self.records + r + 1) * every * dt
             out.append(
                 [x, block_x.getVelocity(), plate.getPosition(), plate.getVelocity(), f_x, f_y]
             )
@@ -339,11 +410,18 @@ class _DartStepper(Stepper):
         # The start has no step yet: it repeats the forces of the first recorded step.
         out[0, 4:] = out[1, 4:]
         t = np.arange(0, self.records * every + 1, every, dtype=np.float64) * spec.dt
-        meta["spring"] = model.spring
-        meta["settings"] = _settings(model.world)
+        meta["settings"] = _settings(model, spec.settings)
         note_plate_tracking(meta, s, out[:, 2], s.plate_position(t))
         if self.rule is not None:
             meta["coefficient_switches"] = self.switches
+        if self.solver_failed_at is not None:
+            return Trajectory.failed(
+                s,
+                f"the LCP solver failed at t = {self.solver_failed_at:.6g} s: DART set the "
+                "contact impulses to zero (it logs 'Primary LCP solver failed to find a "
+                "solution')",
+                meta=meta,
+            )
         return Trajectory(
             scenario=s,
             t=t,
@@ -357,14 +435,18 @@ class _DartStepper(Stepper):
         )
 
 
-def _settings(world: Any) -> dict[str, Any]:
-    """The world's solver settings, for the trajectory's provenance."""
+def _settings(model: DartModel, settings: Mapping[str, SettingValue]) -> dict[str, Any]:
+    """The settings in force, read back from the world (the spring from the model; the PGS
+    iterations, which DART does not report, are the point's)."""
+    world = model.world
     solver = world.getConstraintSolver()
     secondary = solver.getSecondaryBoxedLcpSolver()
+    types = (solver.getBoxedLcpSolver().getType(), secondary and secondary.getType())
     return {
+        "spring": model.spring,
+        "lcp_solver": _LCP_SOLVERS[types],
+        "pgs_max_iteration": settings["pgs_max_iteration"],
         "collision_detector": world.getCollisionDetector().getType(),
-        "lcp_solver": solver.getBoxedLcpSolver().getType(),
-        "secondary_lcp_solver": None if secondary is None else secondary.getType(),
         "split_impulse": solver.isSplitImpulseEnabled(),
         "deactivation": world.getDeactivationOptions().mEnabled,
     }

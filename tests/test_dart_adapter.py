@@ -23,7 +23,7 @@ from engine_cases import (
 )
 
 from compare.events import segment
-from engines.dart_adapter import BLOCK_SIZE, DartEngine, build_model
+from engines.dart_adapter import BLOCK_SIZE, SETTINGS, DartEngine, build_model
 from reference import STICK, Scenario, Trajectory
 
 dart = pytest.importorskip("dartpy")
@@ -136,7 +136,8 @@ def test_default_profile_is_measured_and_worse(runs: dict[str, Trajectory]) -> N
     )
     assert 2.0e-2 < default < 2.8e-2
     assert default > 10 * tuned
-    assert (runs["default"].meta["spring"], runs["tuned"].meta["spring"]) == ("joint", "force")
+    springs = (runs["default"].meta["settings"]["spring"], runs["tuned"].meta["settings"]["spring"])
+    assert springs == ("joint", "force")
 
 
 def test_joint_spring_damps_a_free_oscillation() -> None:
@@ -222,4 +223,53 @@ def test_modes_and_meta(runs: dict[str, Trajectory]) -> None:
         assert "coefficient_switches" not in traj.meta
     traj = runs["tuned"]
     assert traj.meta["coefficient_switches"] == 3
-    assert traj.meta["settings"]["secondary_lcp_solver"] == "PgsBoxedLcpSolver"
+    assert traj.meta["settings"]["lcp_solver"] == "dantzig_pgs"
+
+
+def test_declared_defaults_are_darts() -> None:
+    """The declared defaults are a new `World`'s, read back from one: Dantzig with the PGS
+    fallback, PGS's iteration limit (a new `PgsBoxedLcpSolverOption`'s: the solver has no
+    getter), FCL with primitive shapes, no split impulse, deactivation on; and the spring
+    is DART's joint spring, the one a new user reaches for (not an engine value)."""
+    world = dart.simulation.World()
+    solver = world.getConstraintSolver()
+    defaults = SETTINGS.defaults()
+    assert solver.getBoxedLcpSolver().getType() == "DantzigBoxedLcpSolver"
+    assert solver.getSecondaryBoxedLcpSolver().getType() == "PgsBoxedLcpSolver"
+    assert defaults["lcp_solver"] == "dantzig_pgs"
+    option = dart.constraint.PgsBoxedLcpSolverOption()
+    assert option.mMaxIteration == defaults["pgs_max_iteration"]
+    detector = world.getCollisionDetector()
+    assert detector.getType() == defaults["collision_detector"]
+    assert detector.getPrimitiveShapeType() == dart.collision.FCLCollisionDetector.PRIMITIVE
+    assert solver.isSplitImpulseEnabled() == defaults["split_impulse"]
+    assert world.getDeactivationOptions().mEnabled == defaults["deactivation"]
+    assert defaults["spring"] == "joint"
+
+
+def test_changed_settings_reach_dart() -> None:
+    """A changed setting is the engine's: read back in meta["settings"], and the run
+    differs from the default's (5 ms of the stick-slip case): one PGS iteration (the
+    fallback's) by 4e-16 x_s, Bullet's detector lets the block sink (9e-6 x_s), the applied
+    spring force is another integration (9e-3 x_s). PGS alone at its default iterations is
+    the default's run bit for bit at this dt (measured); with one iteration it fails from
+    the first step, DART zeroes the impulses and the block falls: a failed run (where
+    Bullet's detector finds no contact in a step, the zero normal force is no failure)."""
+    s, t_end = STICK_SLIP, 5e-3
+    default = ENGINE.simulate(s, t_end=t_end, dt=DT, profile="default")
+    changes = ({"pgs_max_iteration": 1}, {"collision_detector": "bullet"}, {"spring": "force"})
+    for point in changes:
+        changed = ENGINE.simulate(s, t_end=t_end, dt=DT, profile="changed", settings=point)
+        assert changed.ok and changed.meta["settings"] == SETTINGS.point(point)
+        assert not np.array_equal(changed.x, default.x), point
+    alone = ENGINE.simulate(s, t_end=t_end, dt=DT, profile="pgs", settings={"lcp_solver": "pgs"})
+    assert alone.meta["settings"]["lcp_solver"] == "pgs"
+    np.testing.assert_array_equal(alone.x, default.x)
+    fallen = ENGINE.simulate(
+        s,
+        t_end=t_end,
+        dt=DT,
+        profile="pgs1",
+        settings={"lcp_solver": "pgs", "pgs_max_iteration": 1},
+    )
+    assert not fallen.ok and fallen.message.startswith("the LCP solver failed at t = 1e-05 s")
