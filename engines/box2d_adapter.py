@@ -62,10 +62,11 @@ from .base import (
     explicit_spring_switch,
     note_plate_tracking,
 )
+from .settings import Setting, SettingsSpace, SettingValue
 
 __all__ = [
-    "ITERATIONS",
-    "TUNED_BODY_SETTINGS",
+    "SETTINGS",
+    "TUNED_SETTINGS",
     "Box2DEngine",
     "Box2DModel",
     "build_model",
@@ -74,17 +75,44 @@ __all__ = [
 #: The block's side and the plate's thickness [m]: Box2D's length scale (see the module).
 BLOCK_SIZE = 0.1
 
-#: Velocity and position iterations of ``World.Step`` in both profiles: the 8 and 3 the
-#: Box2D manual recommends (pybox2d has no default; its examples use 6 and 2 or 10 and 10).
-#: Measured on the stick-slip case at dt = 1e-5: (1, 0), (6, 2), (8, 3) and (20, 10) give
-#: the same trajectory to the last bit (one warm-started contact point against a kinematic
-#: plate is solved exactly in the first iteration), so the recommended values are kept.
-ITERATIONS = (8, 3)
+#: The settings a Box2D user may change on this model: the iterations of ``World.Step``,
+#: the world's solver switches and the block's sleep (a new `b2World`'s and `b2Body`'s
+#: values, read back in `tests/test_box2d_adapter.py`). The iterations have no default in
+#: Box2D (``Step`` takes them; pybox2d's examples use 6 and 2 or 10 and 10): theirs are the
+#: 8 and 3 the Box2D manual recommends. Measured on the stick-slip case at dt = 1e-5 (two
+#: periods, tuned): (6, 2), (20, 10) and position iterations 0 give the trajectory of
+#: (8, 3) to the last bit (one warm-started contact point against a kinematic plate is
+#: solved in the first pass), one velocity iteration differs by 2.8e-8 x_s (float32
+#: rounding). Box2D's tolerances (linear slop, polygon skin) are compile-time constants.
+SETTINGS = SettingsSpace(
+    Setting(
+        "velocity_iterations",
+        8,
+        "velocity solver passes per step (Box2D has no default: its manual's 8)",
+        low=1,
+        high=100,
+    ),
+    Setting(
+        "position_iterations",
+        3,
+        "position correction passes per step (Box2D has no default: its manual's 3)",
+        low=0,
+        high=100,
+    ),
+    Setting("warmStarting", True, "the contact solver starts from the last step's impulses"),
+    Setting("continuousPhysics", True, "time of impact sub-steps against tunnelling"),
+    Setting("subStepping", False, "one time-of-impact event per step (a debugging aid)"),
+    Setting(
+        "sleepingAllowed",
+        True,
+        "the block may sleep (Box2D stops an island slower than 0.01 m/s for 0.5 s)",
+    ),
+)
 
-#: Block settings of the ``"tuned"`` profile (``"default"`` keeps Box2D's). Box2D puts an
-#: island to sleep when all its bodies, the kinematic plate included, have moved slower
-#: than 0.01 m/s for 0.5 s, and zeroes their velocities; the block wakes on the next step
-#: from rest, so friction has to pull it back to the plate's speed in one step. Measured on
+#: The ``"tuned"`` profile's changes to `SETTINGS`. Box2D puts an island to sleep when all
+#: its bodies, the kinematic plate included, have moved slower than 0.01 m/s for 0.5 s,
+#: and zeroes their velocities; the block wakes on the next step from rest, so friction
+#: has to pull it back to the plate's speed in one step. Measured on
 #: a stick on a slow plate (alpha 0.5, Omega 0.01: peak speed 6.9e-3 m/s) at dt = 1e-5: at
 #: t = 0.4997 s the block's velocity drops to 0 and the friction jumps to 0.82 F_s for one
 #: step (the stick needs 0.06 F_s there), and breaks the stick where the plate is faster
@@ -92,7 +120,7 @@ ITERATIONS = (8, 3)
 #: in pybox2d 2.3.10 (measured: the same sleep at the same step); the body's
 #: ``sleepingAllowed = False`` does. Warm starting, continuous physics and sub-stepping
 #: keep their defaults (on, on, off): they do not enter a single resting contact.
-TUNED_BODY_SETTINGS: dict[str, bool] = {"sleepingAllowed": False}
+TUNED_SETTINGS: dict[str, SettingValue] = {"sleepingAllowed": False}
 
 
 def _box2d() -> Any:
@@ -106,6 +134,16 @@ def _box2d() -> Any:
         warnings.filterwarnings("ignore", r"builtin type \w+ has no __module__", DeprecationWarning)
         import Box2D
     return Box2D
+
+
+#: The settings that are `b2World` attributes.
+_WORLD_SETTINGS = ("warmStarting", "continuousPhysics", "subStepping")
+
+
+def _iterations(spec: RunSpec) -> tuple[int, int]:
+    """The velocity and position iterations ``World.Step`` takes in this run."""
+    settings = spec.settings
+    return int(settings["velocity_iterations"]), int(settings["position_iterations"])
 
 
 @dataclass
@@ -123,7 +161,7 @@ class Box2DModel:
 def build_model(spec: RunSpec) -> Box2DModel:
     """The plate, block and contact of ``spec.scenario`` in a fresh world.
 
-    The world has the settings of ``spec.profile``; the plate is at x_b(0) moving with
+    The world and block have ``spec.settings``; the plate is at x_b(0) moving with
     x_b'(0), the block at the run's start resting on it with the coefficient of
     ``spec.friction`` (the one a switch starts with). A zero-length step makes the contact
     (no time passes, nothing moves).
@@ -138,6 +176,8 @@ def build_model(spec: RunSpec) -> Box2DModel:
     s = spec.scenario
     h = BLOCK_SIZE
     world = Box2D.b2World(gravity=(0.0, -s.gravity))
+    for name in _WORLD_SETTINGS:
+        setattr(world, name, spec.settings[name])
     # Wide enough that the block stays over the plate however far the plate moves.
     width = 4.0 * (s.amplitude + 20.0 * s.x_s) + 4.0 * h
     plate = world.CreateKinematicBody(position=(float(s.plate_position(0.0)), -h / 2))
@@ -148,10 +188,8 @@ def build_model(spec: RunSpec) -> Box2DModel:
     block = world.CreateDynamicBody(position=(spec.x0, h / 2 + skin), fixedRotation=True)
     block.CreatePolygonFixture(box=(h / 2, h / 2), density=s.mass / h**2, friction=spec.mu_start)
     block.linearVelocity = (spec.v0, 0.0)
-    if spec.profile == "tuned":
-        for key, value in TUNED_BODY_SETTINGS.items():
-            setattr(block, key, value)
-    world.Step(0.0, *ITERATIONS)
+    block.sleepingAllowed = spec.settings["sleepingAllowed"]
+    world.Step(0.0, *_iterations(spec))
     contacts = world.contacts
     if len(contacts) != 1 or not contacts[0].touching:
         raise RuntimeError(f"expected one touching plate-block contact, got {len(contacts)}")
@@ -167,6 +205,8 @@ class Box2DEngine(Engine):
     name = "box2d"
     package = "Box2D"
     distribution = "box2d"
+    settings_space = SETTINGS
+    tuned_settings = TUNED_SETTINGS
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static", "switch"),
@@ -194,7 +234,7 @@ class Box2DEngine(Engine):
 
         def loop() -> None:
             plate, block, step = model.plate, model.block, model.world.Step
-            k, load, (vel_it, pos_it) = s.stiffness, s.load, ITERATIONS
+            k, load, (vel_it, pos_it) = s.stiffness, s.load, _iterations(spec)
             for v_plate in plate_v:
                 plate.linearVelocity = (v_plate, 0.0)
                 block.ApplyForceToCenter((-k * block.position[0], -load), True)
@@ -239,7 +279,7 @@ class _Box2DStepper(Stepper):
 
         model = self.model
         world, plate, block = model.world, model.plate, model.block
-        step, (vel_it, pos_it) = world.Step, ITERATIONS
+        step, (vel_it, pos_it) = world.Step, _iterations(spec)
         k, load, rule = s.stiffness, s.load, self.rule
         mu, switches = self.mu, self.switches
         x, v, s_prev = self.x, self.v, self.s_prev
@@ -285,13 +325,12 @@ class _Box2DStepper(Stepper):
         # The start has no step yet: it repeats the forces of the first recorded step.
         rec = np.vstack([np.array(self.rows).T, np.array(self.forces[:1] + self.forces).T])
         note_plate_tracking(meta, s, rec[2], s.plate_position(t))
-        world, (vel_it, pos_it) = self.model.world, ITERATIONS
+        # the iterations are the run's (Box2D keeps none); the switches read back
+        world = self.model.world
         meta["settings"] = {
-            "velocity_iterations": vel_it,
-            "position_iterations": pos_it,
-            "warm_starting": bool(world.warmStarting),
-            "continuous_physics": bool(world.continuousPhysics),
-            "block_sleeping_allowed": bool(self.model.block.sleepingAllowed),
+            **spec.settings,
+            **{name: bool(getattr(world, name)) for name in _WORLD_SETTINGS},
+            "sleepingAllowed": bool(self.model.block.sleepingAllowed),
         }
         if self.rule is not None:
             meta["coefficient_switches"] = self.switches

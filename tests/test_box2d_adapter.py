@@ -26,7 +26,7 @@ from engine_cases import (
 )
 
 from compare.events import segment
-from engines.box2d_adapter import Box2DEngine
+from engines.box2d_adapter import SETTINGS, Box2DEngine, _box2d
 from reference import STICK, Scenario, Trajectory
 
 DT = 1e-5
@@ -178,3 +178,30 @@ def test_a_run_prints_and_writes_nothing(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert (done.stdout, done.stderr) == ("", "")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_declared_defaults_are_box2ds() -> None:
+    """The declared switches are a new `b2World`'s and a new dynamic body's, read back;
+    the iterations have no default in Box2D (``World.Step`` takes them), so theirs are the
+    8 and 3 of the Box2D manual."""
+    world = _box2d().b2World(gravity=(0.0, -9.81))
+    body = world.CreateDynamicBody(position=(0.0, 0.0))
+    defaults = SETTINGS.defaults()
+    for name in ("warmStarting", "continuousPhysics", "subStepping"):
+        assert getattr(world, name) == defaults[name], name
+    assert body.sleepingAllowed == defaults["sleepingAllowed"]
+    assert (defaults["velocity_iterations"], defaults["position_iterations"]) == (8, 3)
+
+
+def test_changed_settings_reach_box2d() -> None:
+    """Changed settings are the engine's: the world's switches read back in
+    meta["settings"], and one velocity iteration changes the run (measured 2.8e-8 x_s in
+    5 ms of the stick-slip case: float32 rounding; more iterations change nothing)."""
+    s, t_end = STICK_SLIP, 5e-3
+    point = {"velocity_iterations": 1, "warmStarting": False, "continuousPhysics": False}
+    point |= {"subStepping": True}
+    default = ENGINE.simulate(s, t_end=t_end, dt=DT, profile="default")
+    changed = ENGINE.simulate(s, t_end=t_end, dt=DT, profile="changed", settings=point)
+    assert changed.ok and changed.meta["settings"] == SETTINGS.point(point)
+    assert default.meta["settings"] == SETTINGS.defaults()
+    assert not np.array_equal(changed.x, default.x)
