@@ -46,9 +46,8 @@ the plant's contact results (in discrete mode: those of the step that ended at t
 sample; the sample at t = 0 reports the rest load and no friction).
 
 Settings (`CONTINUOUS_SETTINGS`, `DISCRETE_SETTINGS`) are fields of Drake's own
-`MultibodyPlantConfig` and, for the
-continuous variant, of its `SimulatorConfig`, with their names and defaults, set by the
-plant's setters and `ApplySimulatorConfig`.
+`MultibodyPlantConfig` and, for the continuous variant, of its `SimulatorConfig`, with
+their names and defaults, set by the plant's setters and `ApplySimulatorConfig`.
 """
 
 from __future__ import annotations
