@@ -8,6 +8,7 @@ the finished trials stay in the study (``study.log``) and ``--resume`` goes on f
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Annotated
 
@@ -16,10 +17,11 @@ import typer
 from engines import get
 
 from ..cluster import ClusterInterrupted, check_workers, dask_client
+from ..cost import check_limit, run_seconds
 from ..files import InputError, claim_output
 from ..suite.suite_file import scenario_system
 from ..tune.outputs import BEST_NAME, PARETO_NAME, SUMMARY_NAME, Chosen, choose, write_outputs
-from ..tune.study import METRICS, SPEC_NAME, Trial, Tune, run_study, scan
+from ..tune.study import METRICS, SPEC_NAME, Trial, Tune, run_study, scan, scan_size
 from .commands import (
     EXIT_INTERRUPTED,
     FLAGS,
@@ -31,6 +33,7 @@ from .commands import (
     MassOpt,
     MuKOpt,
     MuSOpt,
+    NoLimitOpt,
     OmegaOpt,
     PeriodsOpt,
     SchedulerOpt,
@@ -39,6 +42,7 @@ from .commands import (
     V0Opt,
     WorkersOpt,
     X0Opt,
+    _estimate,
     _fail,
     _fail_input,
     _fields,
@@ -100,6 +104,7 @@ def tune_command(
     ] = False,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
+    no_limit: NoLimitOpt = False,
 ) -> None:
     """Search ENGINE's declared settings ('stickslip settings ENGINE') and dt for the
     cost/accuracy trade-off on one scenario (given as for 'compare'): a two-objective
@@ -134,6 +139,14 @@ def tune_command(
     study = Tune(engine, mode, suite.scenarios[0], metric, dt_range, trials, seed)
     try:
         study.validate()
+        runs = trials + scan_size(study)
+        each = run_seconds(study.run("estimate", {}, study.dt_middle), study.scenario.t_end)
+        n = None if scheduler is not None else workers or os.cpu_count() or 1
+        if not no_limit:
+            check_limit(runs * each / (n or 1), workers=n)
+        typer.echo(_estimate(runs, runs * each / (n or 1), n).replace(
+            "engine runs", f"engine runs ({trials} trials, the rest the sensitivity scan)"
+        ), err=True)  # fmt: skip
         with claim_output(out), dask_client(scheduler, workers) as client:
             with TuneBar(metric) as bar:
                 done = run_study(study, out, client, resume=resume, progress=bar.told)

@@ -46,6 +46,8 @@ __all__ = [
     "Trial",
     "Tune",
     "run_study",
+    "scan",
+    "scan_size",
     "solve_reference",
 ]
 
@@ -420,6 +422,15 @@ def scan_values(
     if setting is not None and setting.kind is int:
         values = [round(float(v)) for v in grid]
     return sorted(set(values) | {best})
+
+
+def scan_size(tune: Tune) -> int:
+    """How many runs `scan` makes at most: every setting's and dt's `scan_values` (the
+    best value one more), and the tuned profile's run."""
+    space = tune.engine.settings_space
+    sizes = [len(scan_values(space[name], space[name].default, tune.dt_range)) + 1
+             for name in space]  # fmt: skip
+    return sum(sizes) + SCAN_POINTS + 1 + 1
 
 
 def scan(tune: Tune, best: Trial, client: Any) -> list[ScanRun]:
