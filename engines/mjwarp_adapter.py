@@ -10,8 +10,10 @@ needs, MJX's too: it has no ``pid`` gain (``put_model`` raises NotImplementedErr
 plate's ``pid`` actuator becomes the position, velocity and motor actuators it sums
 (`servo_without_pid`).
 
+Settings: mujoco-joint's (`JOINT_SETTINGS`: MuJoCo Warp has every integrator and the NoSlip
+solver, though not NoSlip under the discrete integrator, a failed run with its message).
 Profiles: ``tuned`` is mujoco-joint's (Euler, frictionloss ``solref`` 2 dt and ``solimp``
-0.99, one NoSlip sweep; each measured in C MuJoCo, see `MujocoJoint.xml`), measured here
+0.99, one NoSlip sweep; each measured in C MuJoCo, see `JOINT_TUNED`), measured here
 in MuJoCo Warp as a whole and for NoSlip alone. As a whole: 1.227e-3 x_s of error on the
 stick-slip case's first 2800 steps at dt = 1e-5, against 3.046 x_s with MuJoCo's defaults
 (``default``, far too soft for a 0.47 g block). NoSlip: unlike MJX, MuJoCo Warp has a NoSlip
@@ -61,24 +63,20 @@ import numpy as np
 from reference import Scenario, Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper, note_plate_tracking
-from .mujoco_adapter import MujocoJoint, observed_switch, servo_without_pid, thinned_samples
+from .mujoco_adapter import (
+    JOINT_SETTINGS,
+    JOINT_TUNED,
+    MujocoJoint,
+    joint_settings_in_force,
+    observed_switch,
+    port_xml,
+    thinned_samples,
+)
 
-__all__ = ["MujocoWarp", "warp_xml"]
+__all__ = ["MujocoWarp"]
 
 #: The model MuJoCo Warp steps is mujoco-joint's.
 _JOINT = MujocoJoint()
-
-
-def warp_xml(spec: RunSpec) -> str:
-    """`MujocoJoint`'s MJCF of ``spec`` with the pid plate actuator as position + velocity
-    + motor actuators (`servo_without_pid`), the one change MuJoCo Warp needs.
-
-    Raises
-    ------
-    ValueError
-        When mujoco-joint's model has no single ``pid`` actuator to convert.
-    """
-    return servo_without_pid(_JOINT.xml(spec.scenario, spec.dt, spec.profile, spec.mu_start))
 
 
 @functools.cache
@@ -126,7 +124,7 @@ class _World:
 
         wp, mjw = _warp()
         self.wp, self.mjw = wp, mjw
-        mjm = mujoco.MjModel.from_xml_string(warp_xml(spec))
+        mjm = mujoco.MjModel.from_xml_string(port_xml(spec))
         mjd = mujoco.MjData(mjm)
         qpos, qvel, _ = _JOINT.initial_qpos_qvel(mjm, spec)
         mjd.qpos[:], mjd.qvel[:] = qpos, qvel
@@ -169,6 +167,8 @@ class MujocoWarp(Engine):
     name = "mujoco-warp"
     package = "mujoco_warp"
     distribution = "mujoco-warp"
+    settings_space = JOINT_SETTINGS
+    tuned_settings = JOINT_TUNED
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static", "switch"),
@@ -226,6 +226,14 @@ class _WarpStepper(Stepper):
     def __init__(self, spec: RunSpec, meta: dict[str, Any]) -> None:
         self.spec, self.meta = spec, meta
         self.world = _World(spec)
+        m = self.world.m
+        meta["settings"] = joint_settings_in_force(
+            spec.settings,
+            integrator=m.opt.integrator,
+            noslip_iterations=m.opt.noslip_iterations,
+            solref=m.dof_solref.numpy()[0, 1],
+            solimp=m.dof_solimp.numpy()[0, 1],
+        )
         s = spec.scenario
         self.bounds = (s.F_s, s.F_k)
         self.switch = spec.friction == "switch"

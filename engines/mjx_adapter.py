@@ -13,11 +13,12 @@ changes MJX needs, both measured to leave the C engine's trajectory as it was:
   three control columns. Measured: the plate tracks x_b to 1.9e-7 x_s in float64 (the C
   engine's ``pid``: ~1e-7);
 - MJX ignores ``noslip_iterations`` (it has no NoSlip solver; ``put_model`` accepts the
-  option and does nothing with it), so the tuned profile's one NoSlip sweep is dropped.
-  Measured in continuous stick (20 periods, ``static``): MJX creeps 7.04e-5 x_s with or
-  without it, exactly the C engine's creep with ``noslip_iterations = 0`` (7.04e-5, to 7
-  digits), where the C engine with its NoSlip sweep holds to 3e-18 x_s. That creep is
-  what MJX can do: the frictionloss row is a soft constraint.
+  option and does nothing with it), so it is not one of MJX's settings and the tuned
+  profile is mujoco-joint's without its one NoSlip sweep. Measured in continuous stick (20
+  periods, ``static``): MJX creeps 7.04e-5 x_s with or without it, exactly the C
+  engine's creep with ``noslip_iterations = 0`` (7.04e-5, to 7 digits), where the C
+  engine with its NoSlip sweep holds to 3e-18 x_s. That creep is what MJX can do: the
+  frictionloss row is a soft constraint.
 
 Stepping: `mujoco.mjx.step` inside a jitted `jax.lax.scan` over chunks of `CHUNK` steps
 (one compilation per model structure, friction kind and precision, reused by every run
@@ -36,9 +37,11 @@ hand: JAX's data are immutable); a sliding block that the step stopped (friction
 mu_k N bound) is granted the stick where the force to hold it, m x_b'' + k x, is within
 F_k, else it slides on reversed.
 
-Precision: JAX computes in float32 unless told otherwise (what a new MJX user gets, and
-the registry's). ``MjxEngine(precision="float64")`` runs the same under
-``jax.enable_x64``, for the comparison (see the adapter's tests for the measurements).
+Settings (`SETTINGS`): those of mujoco-joint's MuJoCo has and MJX honours (the integrators
+``put_model`` takes, the frictionloss row's solref and solimp) and MJX's own, the precision:
+JAX computes in float32 unless told otherwise (what a new MJX user gets, and both
+profiles'); ``settings={"precision": "float64"}`` runs the same under ``jax.enable_x64``
+(the README has the comparison).
 """
 
 from __future__ import annotations
@@ -46,8 +49,8 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
-import re
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -56,14 +59,19 @@ from reference import Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper, note_plate_tracking
 from .mujoco_adapter import (
+    INTEGRATOR,
+    JOINT_SETTINGS,
+    JOINT_TUNED,
     SATURATION_TOL,
     MujocoJoint,
+    joint_settings_in_force,
     observed_switch,
-    servo_without_pid,
+    port_xml,
     thinned_samples,
 )
+from .settings import Setting, SettingsSpace, SettingValue
 
-__all__ = ["CHUNK", "PRECISIONS", "MjxEngine", "mjx_xml"]
+__all__ = ["CHUNK", "PRECISIONS", "SETTINGS", "TUNED_SETTINGS", "MjxEngine"]
 
 #: Steps per compiled scan. 200 keeps the padding of a short run small and lets the cost
 #: table's 200- and 2000-step timings (`compare.cost.measure`) difference whole chunks;
@@ -71,6 +79,28 @@ __all__ = ["CHUNK", "PRECISIONS", "MjxEngine", "mjx_xml"]
 CHUNK = 200
 #: Floating-point precisions of the JAX computation.
 PRECISIONS = ("float32", "float64")
+#: The integrators MJX's ``put_model`` takes (it raises NotImplementedError for implicit).
+INTEGRATORS = ("Euler", "RK4", "implicitfast", "discrete")
+
+#: MJX's settings on mujoco-joint's model: MuJoCo's that MJX honours (`JOINT_SETTINGS`
+#: without noslip_iterations; the integrators it has) and its precision.
+SETTINGS = SettingsSpace(
+    replace(INTEGRATOR, choices=INTEGRATORS, meaning="MJX's integrator (MuJoCo's but implicit)"),
+    *(s for name, s in JOINT_SETTINGS.items() if name.startswith(("solref", "solimp"))),
+    Setting(
+        "precision",
+        "float32",
+        "JAX's floating-point precision: float32 (JAX's default) or float64 (jax.enable_x64)",
+        choices=PRECISIONS,
+    ),
+)
+#: The ``"tuned"`` profile: mujoco-joint's changes (`JOINT_TUNED`, each measured there)
+#: that MJX has; measured in MJX as a whole, 1.233e-3 x_s of error on the stick-slip case
+#: at dt = 1e-5 (float32; tests/test_mjx_adapter.py). Not changed, measured: float64 gives
+#: the same error (README) at twice the compilations.
+TUNED_SETTINGS: dict[str, SettingValue] = {
+    name: value for name, value in JOINT_TUNED.items() if name in SETTINGS
+}
 
 #: The model MJX steps is mujoco-joint's.
 _JOINT = MujocoJoint()
@@ -87,21 +117,6 @@ def _mjx() -> Any:
     with contextlib.redirect_stdout(io.StringIO()):
         from mujoco import mjx
     return mjx
-
-
-def mjx_xml(spec: RunSpec) -> str:
-    """`MujocoJoint`'s MJCF of ``spec`` with the two changes MJX needs (module docstring):
-    the ``pid`` plate actuator as position + velocity + motor actuators with its gains
-    (`servo_without_pid`), and no NoSlip sweep.
-
-    Raises
-    ------
-    ValueError
-        When mujoco-joint's model has no single ``pid`` actuator with kp and kv to convert
-        (its MJCF changed).
-    """
-    xml = servo_without_pid(_JOINT.xml(spec.scenario, spec.dt, spec.profile, spec.mu_start))
-    return re.sub(r'\s*noslip_iterations="\d+"', "", xml)
 
 
 def _precision(precision: str) -> contextlib.AbstractContextManager[Any]:
@@ -189,18 +204,13 @@ def _host_decide(key: Any, stuck: Any, friction: Any, x_end: Any, plate_accel: A
 
 
 class MjxEngine(Engine):
-    """The ``mujoco-joint`` model in MJX (JAX on the CPU): joint dry friction.
-
-    Parameters
-    ----------
-    precision : {"float32", "float64"}
-        JAX's floating-point precision: float32 (JAX's default, the registry's) or
-        float64 (``jax.enable_x64``).
-    """
+    """The ``mujoco-joint`` model in MJX (JAX on the CPU): joint dry friction."""
 
     name = "mjx"
     package = "mujoco.mjx"
     distribution = "mujoco-mjx"
+    settings_space = SETTINGS
+    tuned_settings = TUNED_SETTINGS
     capabilities = Capabilities(
         native_static_kinetic=False,
         friction_modes=("kinetic", "static", "switch"),
@@ -215,13 +225,8 @@ class MjxEngine(Engine):
         ),
     )
 
-    def __init__(self, precision: str = "float32") -> None:
-        if precision not in PRECISIONS:
-            raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
-        self.precision = precision
-
     def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
-        return _MjxStepper(spec, meta, self.precision)
+        return _MjxStepper(spec, meta)
 
 
 class _MjxStepper(Stepper):
@@ -235,20 +240,30 @@ class _MjxStepper(Stepper):
     is given, are thus the same however it is advanced.
     """
 
-    def __init__(self, spec: RunSpec, meta: dict[str, Any], precision: str) -> None:
+    def __init__(self, spec: RunSpec, meta: dict[str, Any]) -> None:
         import mujoco
 
-        self.spec, self.meta, self.precision = spec, meta, precision
+        self.spec, self.meta = spec, meta
+        self.precision = precision = str(spec.settings["precision"])
         with _precision(precision):
             import jax.numpy as jnp
 
             mjx = _mjx()
-            model = mujoco.MjModel.from_xml_string(mjx_xml(spec))
+            model = mujoco.MjModel.from_xml_string(port_xml(spec))
             data = mujoco.MjData(model)
             qpos0, qvel0, _ = _JOINT.initial_qpos_qvel(model, spec)
             data.qpos[:], data.qvel[:] = qpos0, qvel0
             self.mx, self.dx = mjx.put_model(model), mjx.put_data(model, data)
             self.dtype = jnp.float64 if precision == "float64" else jnp.float32
+            in_force = joint_settings_in_force(
+                spec.settings,
+                integrator=self.mx.opt.integrator,
+                noslip_iterations=0,  # MJX has no NoSlip solver
+                solref=np.asarray(self.mx.dof_solref[1]),
+                solimp=np.asarray(self.mx.dof_solimp[1]),
+            )
+            meta["settings"] = {k: v for k, v in in_force.items() if k in SETTINGS}
+            meta["settings"]["precision"] = str(self.dx.qpos.dtype)
             s = spec.scenario
             self.bounds = jnp.asarray([s.F_s, s.F_k], dtype=self.dtype)
             self.stuck = jnp.asarray(PaperLawSwitch(spec).stuck)
@@ -288,7 +303,6 @@ class _MjxStepper(Stepper):
         s, steps = spec.scenario, self.steps
         t, rec = thinned_samples(spec, np.concatenate(self.outs)[:steps])
         note_plate_tracking(meta, s, rec[2], s.plate_position(t))
-        meta["precision"] = self.precision
         meta["chunk"] = CHUNK
         if spec.friction == "switch":
             held = np.concatenate(self.flags)[:steps]

@@ -17,6 +17,14 @@ run in C through `mujoco.rollout`; ``"switch"`` emulates the paper's law (eqs. 1
 a stepping loop: mu_s while stuck, mu_k while sliding, a stick beginning only where the
 friction needed to stick is within the kinetic bound.
 
+Settings (`JOINT_SETTINGS`, `CONTACT_SETTINGS`): MuJoCo's integrator, NoSlip sweeps and
+the softness of the friction constraint (joint: the frictionloss row's ``solreffriction``
+and ``solimpfriction``; contact: the contacts' ``solref`` and ``solimp``, which soften the
+normal and the friction rows alike), the contact's cone and impratio; the defaults a new
+MuJoCo user gets, the tuned changes in `JOINT_TUNED` and `CONTACT_TUNED`. A time constant
+is MuJoCo's in seconds, or, where its ``_steps`` setting is above 0, that many steps of dt
+(the tuned ones scale with the step).
+
 A run in which MuJoCo warned that the simulation is unstable (`UNSTABLE_WARNINGS`) is a
 failed run with MuJoCo's message: MuJoCo resets the state to the model's and steps on, so
 the samples after the warning are not the system's (at alpha = 1e12 such a run looked
@@ -28,7 +36,7 @@ from __future__ import annotations
 import math
 import re
 from abc import abstractmethod
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -39,13 +47,22 @@ from numpy.typing import NDArray
 from reference import Scenario, Trajectory
 
 from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper, note_plate_tracking
+from .settings import Setting, SettingsSpace, SettingValue
 
 __all__ = [
+    "CONES",
+    "CONTACT_SETTINGS",
+    "CONTACT_TUNED",
+    "INTEGRATORS",
+    "JOINT_SETTINGS",
+    "JOINT_TUNED",
     "SLIP_CHECKS",
     "UNSTABLE_WARNINGS",
     "MujocoContact",
     "MujocoJoint",
+    "joint_settings_in_force",
     "observed_switch",
+    "port_xml",
     "servo_without_pid",
 ]
 
@@ -67,6 +84,181 @@ SATURATION_TOL = 1e-6
 #: mjMAXVAL (1e10) in qpos, qvel, qacc or ctrl. MuJoCo counts them in ``MjData.warning``
 #: and, unless told not to, resets the state and goes on; a run with any is failed.
 UNSTABLE_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
+
+
+#: MuJoCo's integrators by their MJCF names, in `mujoco.mjtIntegrator`'s order.
+INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast", "discrete")
+#: MuJoCo's friction cones by their MJCF names, in `mujoco.mjtCone`'s order.
+CONES = ("pyramidal", "elliptic")
+#: The impedance range MuJoCo clamps solimp's dmin and dmax to (mjMINIMP, mjMAXIMP).
+IMPEDANCE_RANGE = (1e-4, 0.9999)
+
+INTEGRATOR = Setting(
+    "integrator", "Euler", "MuJoCo's numerical integrator (option integrator)", choices=INTEGRATORS
+)
+NOSLIP_ITERATIONS = Setting(
+    "noslip_iterations",
+    0,
+    "passes of the NoSlip solver, which re-solves the friction rows without their softness "
+    "after the main solver (0 turns it off; MuJoCo takes any count >= 0)",
+    low=0,
+    high=100,
+)
+
+
+def softness_settings(solref: str, solimp: str, rows: str) -> tuple[Setting, ...]:
+    """The settings of a constraint's softness, MuJoCo's ``solref`` and ``solimp`` of the
+    ``rows`` (named by their MJCF attributes ``solref``, ``solimp``): the time constant
+    solref[0] in seconds or in steps of dt, and the impedances solimp[0:2] (dmin, dmax).
+
+    The damping ratio solref[1] (1) and solimp's width (1 mm), midpoint and power stay at
+    MuJoCo's defaults: the tuned profiles did not change them.
+    """
+    low, high = IMPEDANCE_RANGE
+    return (
+        Setting(
+            f"{solref}_timeconst",
+            0.02,
+            f"{solref}[0], the time constant of the {rows} (a stiffer constraint below; "
+            "MuJoCo raises one under 2 dt to 2 dt, its refsafe; narrower than MuJoCo's > 0)",
+            unit="s",
+            low=1e-6,
+            high=1.0,
+            log=True,
+        ),
+        Setting(
+            f"{solref}_timeconst_steps",
+            0.0,
+            f"{solref}[0] as this many steps of dt, in place of {solref}_timeconst, where "
+            "above 0 (0: off; under 2, MuJoCo's refsafe raises it to 2)",
+            low=0.0,
+            high=100.0,
+        ),
+        Setting(
+            f"{solimp}_dmin",
+            0.9,
+            f"{solimp}[0], the impedance of the {rows} at zero violation (closer to 1: harder)",
+            low=low,
+            high=high,
+        ),
+        Setting(
+            f"{solimp}_dmax",
+            0.95,
+            f"{solimp}[1], the impedance of the {rows} at full violation (closer to 1: harder)",
+            low=low,
+            high=high,
+        ),
+    )
+
+
+#: The settings of ``mujoco-joint`` (and of MJX's and MuJoCo Warp's ports of its model).
+JOINT_SETTINGS = SettingsSpace(
+    INTEGRATOR,
+    NOSLIP_ITERATIONS,
+    *softness_settings("solreffriction", "solimpfriction", "frictionloss row"),
+)
+#: ``mujoco-joint``'s ``"tuned"`` profile: its changes to `JOINT_SETTINGS`' defaults.
+JOINT_TUNED: dict[str, SettingValue] = {
+    # One NoSlip sweep re-solves the friction row without regularisation, which removes
+    # the creep of the soft frictionloss constraint during a stick (0.213 x_s over 20
+    # periods of continuous stick at dt = 1e-5 with the defaults; the plate's own tracking
+    # error, 1.3e-7 x_s, with the tuned profile: tests/test_mujoco_adapter.py).
+    "noslip_iterations": 1,
+    # Friction rows are first order: solref[0] is the decay time of a residual slip
+    # velocity, here the shortest refsafe allows (2 dt); solimp 0.99 is the impedance,
+    # close to a hard constraint. The tuned profile as a whole: 1.23e-3 x_s of error on
+    # the stick-slip case at dt = 1e-5, against 3.05 x_s with MuJoCo's defaults.
+    "solreffriction_timeconst_steps": 2.0,
+    "solimpfriction_dmin": 0.99,
+    "solimpfriction_dmax": 0.99,
+    # Not changed, measured: Euler (MuJoCo's default) is kept, every other integrator is
+    # less accurate here: with the changes above, over a surface period of the stick-slip
+    # case at dt = 1e-5 (switch), 1.23e-3 x_s (Euler) against 2.1e-2 (RK4), 3.8e-3
+    # (implicit, implicitfast) and 1.9e-2 (discrete).
+}
+
+#: The settings of ``mujoco-contact``.
+CONTACT_SETTINGS = SettingsSpace(
+    INTEGRATOR,
+    Setting("cone", "pyramidal", "the contact friction cone (option cone)", choices=CONES),
+    Setting(
+        "impratio",
+        1.0,
+        "friction-to-normal impedance ratio of elliptic cones: above 1 the friction rows "
+        "are harder than the normal row (narrower than MuJoCo's > 0)",
+        low=0.1,
+        high=1000.0,
+        log=True,
+    ),
+    NOSLIP_ITERATIONS,
+    *softness_settings("solref", "solimp", "contact's normal and friction rows"),
+)
+#: ``mujoco-contact``'s ``"tuned"`` profile: its changes to `CONTACT_SETTINGS`' defaults.
+CONTACT_TUNED: dict[str, SettingValue] = {
+    # Elliptic cones (MuJoCo's recommended model; pyramidal measured the same); impratio
+    # 100 makes the friction rows 100x harder than the normal row (3 % smaller error than
+    # 1); one NoSlip sweep cuts the creep of a held stick from 6e-7 to 5e-8 x_s (the
+    # plate's tracking error).
+    "cone": "elliptic",
+    "impratio": 100.0,
+    "noslip_iterations": 1,
+    # Contact time constant 5 dt, critically damped, impedance 0.99. MuJoCo's convex
+    # contact model lifts a sliding block (normal velocity ~ mu |v_rel|), so it hops at
+    # every slip onset: stiffer contacts (2-4 dt) hop harder and spike the normal force
+    # (to 150x N at 2 dt), softer ones (>= 6 dt) lag; 5 dt measured the smallest error on
+    # the stick-slip case (1.6e-2 x_s).
+    "solref_timeconst_steps": 5.0,
+    "solimp_dmin": 0.99,
+    "solimp_dmax": 0.99,
+    # Not changed, measured as for mujoco-joint: Euler, 1.42e-2 x_s against 0.109 (RK4),
+    # 1.94e-2 (implicit, implicitfast) and 1.64e-2 (discrete).
+}
+
+
+def _timeconst(settings: Mapping[str, SettingValue], solref: str, dt: float) -> float:
+    """The time constant [s] the settings give solref[0]: ``_timeconst_steps`` steps of
+    ``dt`` where above 0, else ``_timeconst``."""
+    steps = float(settings[f"{solref}_timeconst_steps"])
+    return steps * dt if steps > 0 else float(settings[f"{solref}_timeconst"])
+
+
+def _softness_xml(settings: Mapping[str, SettingValue], solref: str, solimp: str, dt: float) -> str:
+    """The MJCF attributes ``solref`` and ``solimp`` (by those names) of the settings."""
+    timeconst = _timeconst(settings, solref, dt)
+    dmin, dmax = settings[f"{solimp}_dmin"], settings[f"{solimp}_dmax"]
+    return f'{solref}="{timeconst!r} 1" {solimp}="{dmin!r} {dmax!r} 0.001"'
+
+
+def _softness_in_force(
+    settings: Mapping[str, SettingValue], solref: str, solimp: str, ref: Any, imp: Any
+) -> dict[str, SettingValue]:
+    """The softness settings in force, read back from an engine's solref row ``ref`` and
+    solimp row ``imp`` (the ``_steps`` setting is the adapter's: its time constant shows in
+    ``_timeconst``)."""
+    return {
+        f"{solref}_timeconst": float(ref[0]),
+        f"{solref}_timeconst_steps": settings[f"{solref}_timeconst_steps"],
+        f"{solimp}_dmin": float(imp[0]),
+        f"{solimp}_dmax": float(imp[1]),
+    }
+
+
+def joint_settings_in_force(
+    settings: Mapping[str, SettingValue],
+    *,
+    integrator: int,
+    noslip_iterations: int,
+    solref: Any,
+    solimp: Any,
+) -> dict[str, SettingValue]:
+    """`JOINT_SETTINGS` in force in an engine that steps ``mujoco-joint``'s model (C
+    MuJoCo, MJX, MuJoCo Warp), from what it holds: its integrator (a `mujoco.mjtIntegrator`
+    value), NoSlip count and the block joint's frictionloss solref and solimp rows."""
+    return {
+        "integrator": INTEGRATORS[int(integrator)],
+        "noslip_iterations": int(noslip_iterations),
+        **_softness_in_force(settings, "solreffriction", "solimpfriction", solref, solimp),
+    }
 
 
 @dataclass(frozen=True)
@@ -95,8 +287,17 @@ class _MujocoEngine(Engine):
     carried_mass_ratio: ClassVar[float]
 
     @abstractmethod
-    def xml(self, scenario: Scenario, dt: float, profile: str, mu: float) -> str:
-        """The MJCF model for one run with friction coefficient ``mu``."""
+    def xml(
+        self, scenario: Scenario, dt: float, settings: Mapping[str, SettingValue], mu: float
+    ) -> str:
+        """The MJCF model for one run: a point of the variant's `settings_space` at step
+        ``dt``, friction coefficient ``mu``."""
+
+    @abstractmethod
+    def settings_in_force(
+        self, model: Any, settings: Mapping[str, SettingValue]
+    ) -> dict[str, SettingValue]:
+        """The settings ``model`` (a compiled `mujoco.MjModel`) holds, read back from it."""
 
     @abstractmethod
     def set_mu(self, model: Any, scenario: Scenario, mu: float) -> None:
@@ -134,7 +335,7 @@ class _MujocoEngine(Engine):
         from mujoco import rollout
 
         s, dt = spec.scenario, spec.dt
-        model = mujoco.MjModel.from_xml_string(self.xml(s, dt, spec.profile, spec.mu_start))
+        model = mujoco.MjModel.from_xml_string(self.xml(s, dt, spec.settings, spec.mu_start))
         data = mujoco.MjData(model)
         qpos, qvel, warm = self.initial_qpos_qvel(model, spec)
         control = self.controls(s, dt, 0, spec.steps)
@@ -227,8 +428,9 @@ class _MujocoStepper(Stepper):
         s = spec.scenario
         self.engine, self.spec, self.meta = engine, spec, meta
         self.model = mujoco.MjModel.from_xml_string(
-            engine.xml(s, spec.dt, spec.profile, spec.mu_start)
+            engine.xml(s, spec.dt, spec.settings, spec.mu_start)
         )
+        meta["settings"] = engine.settings_in_force(self.model, spec.settings)
         self.data = mujoco.MjData(self.model)
         qpos0, qvel0, warm = engine.initial_qpos_qvel(self.model, spec)
         self.layout = _layout(self.model)
@@ -484,6 +686,22 @@ def servo_without_pid(xml: str) -> str:
     return xml.replace(pids[0], servo)
 
 
+def port_xml(spec: RunSpec) -> str:
+    """``mujoco-joint``'s MJCF of ``spec`` for the engines that step its model outside C
+    MuJoCo (MJX, MuJoCo Warp): the pid plate actuator as the actuators it sums
+    (`servo_without_pid`), and the `JOINT_SETTINGS` of ``spec.settings`` -- a port's own
+    settings (MJX's precision) are not MuJoCo's, and those of MuJoCo's a port does not
+    declare (MJX's noslip_iterations: it has no NoSlip solver) stay at MuJoCo's defaults.
+
+    Raises
+    ------
+    ValueError
+        When mujoco-joint's model has no single ``pid`` actuator to convert.
+    """
+    mujocos = JOINT_SETTINGS.point({k: v for k, v in spec.settings.items() if k in JOINT_SETTINGS})
+    return servo_without_pid(MujocoJoint().xml(spec.scenario, spec.dt, mujocos, spec.mu_start))
+
+
 def _plate_xml(scenario: Scenario, dt: float) -> tuple[str, str]:
     """Plate inertial and pid actuator attributes, both scaled to the block and dt."""
     mass = PLATE_MASS_RATIO * scenario.mass
@@ -510,24 +728,21 @@ class MujocoJoint(_MujocoEngine):
             "frictionloss at run time. The normal force is implicit (no contact)."
         ),
     )
+    settings_space = JOINT_SETTINGS
+    tuned_settings = JOINT_TUNED
     # The plate row of the mass matrix carries the block too.
     carried_mass_ratio = PLATE_MASS_RATIO + 1.0
 
-    def xml(self, scenario: Scenario, dt: float, profile: str, mu: float) -> str:
+    def xml(
+        self, scenario: Scenario, dt: float, settings: Mapping[str, SettingValue], mu: float
+    ) -> str:
         s = scenario
         inertial, actuator = _plate_xml(s, dt)
-        if profile == "tuned":
-            # Euler (MuJoCo's default) is kept: implicitfast and RK4 were less accurate
-            # here. One NoSlip sweep re-solves the friction row without regularisation,
-            # which removes the creep of the soft frictionloss constraint during a stick.
-            option = f'<option timestep="{dt!r}" integrator="Euler" noslip_iterations="1"/>'
-            # Friction rows are first order: solref[0] is the decay time of a residual
-            # slip velocity, here the shortest refsafe allows (2 dt); solimp[0] = 0.99 is
-            # the impedance, close to a hard constraint.
-            friction = f'solreffriction="{2 * dt!r} 1" solimpfriction="0.99 0.99 0.001"'
-        else:
-            option = f'<option timestep="{dt!r}"/>'
-            friction = ""
+        option = (
+            f'<option timestep="{dt!r}" integrator="{settings["integrator"]}" '
+            f'noslip_iterations="{settings["noslip_iterations"]}"/>'
+        )
+        friction = _softness_xml(settings, "solreffriction", "solimpfriction", dt)
         return f"""<mujoco model="wiper-joint">
   {option}
   <worldbody>
@@ -551,6 +766,17 @@ class MujocoJoint(_MujocoEngine):
   <actuator>{actuator}</actuator>
   <sensor><accelerometer name="block_acc" site="block"/></sensor>
 </mujoco>"""
+
+    def settings_in_force(
+        self, model: Any, settings: Mapping[str, SettingValue]
+    ) -> dict[str, SettingValue]:
+        return joint_settings_in_force(
+            settings,
+            integrator=model.opt.integrator,
+            noslip_iterations=model.opt.noslip_iterations,
+            solref=model.dof_solref[1],
+            solimp=model.dof_solimp[1],
+        )
 
     def set_mu(self, model: Any, scenario: Scenario, mu: float) -> None:
         model.dof_frictionloss[1] = mu * scenario.normal_force
@@ -597,6 +823,8 @@ class MujocoContact(_MujocoEngine):
             "into the plate and the normal force spikes at slip onsets."
         ),
     )
+    settings_space = CONTACT_SETTINGS
+    tuned_settings = CONTACT_TUNED
     carried_mass_ratio = PLATE_MASS_RATIO
     #: Block and plate half sizes [m]: the block deep enough that MuJoCo's default soft
     #: contact (centimetres of penetration under a 0.7 N load on 0.47 g) cannot sink it
@@ -604,30 +832,20 @@ class MujocoContact(_MujocoEngine):
     BLOCK_HALF = (0.01, 0.01, 0.1)
     PLATE_HALF_Y_Z = (0.05, 0.1)
 
-    def xml(self, scenario: Scenario, dt: float, profile: str, mu: float) -> str:
+    def xml(
+        self, scenario: Scenario, dt: float, settings: Mapping[str, SettingValue], mu: float
+    ) -> str:
         s = scenario
         inertial, actuator = _plate_xml(s, dt)
         bx, by, bz = self.BLOCK_HALF
         py, pz = self.PLATE_HALF_Y_Z
         px = 2 * s.amplitude + 20 * s.x_s + 1.0
-        if profile == "tuned":
-            # Elliptic cones (MuJoCo's recommended model; pyramidal measured the same);
-            # impratio 100 makes the friction rows 100x harder than the normal row (3 %
-            # smaller error than 1); one NoSlip sweep cuts the creep of a held stick from
-            # 6e-7 to 5e-8 x_s (the plate's tracking error).
-            option = (
-                f'<option timestep="{dt!r}" integrator="Euler" cone="elliptic" '
-                'impratio="100" noslip_iterations="1"/>'
-            )
-            # Contact time constant 5 dt, critically damped, impedance 0.99. MuJoCo's
-            # convex contact model lifts a sliding block (normal velocity ~ mu |v_rel|), so
-            # it hops at every slip onset: stiffer contacts (2-4 dt) hop harder and spike
-            # the normal force (to 150x N at 2 dt), softer ones (>= 6 dt) lag; 5 dt
-            # measured the smallest error on the stick-slip case (1.6e-2 x_s).
-            contact = f'solref="{5 * dt!r} 1" solimp="0.99 0.99 0.001"'
-        else:
-            option = f'<option timestep="{dt!r}"/>'
-            contact = ""
+        option = (
+            f'<option timestep="{dt!r}" integrator="{settings["integrator"]}" '
+            f'cone="{settings["cone"]}" impratio="{settings["impratio"]!r}" '
+            f'noslip_iterations="{settings["noslip_iterations"]}"/>'
+        )
+        contact = _softness_xml(settings, "solref", "solimp", dt)
         return f"""<mujoco model="wiper-contact">
   {option}
   <worldbody>
@@ -656,6 +874,20 @@ class MujocoContact(_MujocoEngine):
         """The plate servo inputs and the load P pressing the block down."""
         plate = super().controls(scenario, dt, first, nstep)
         return np.column_stack([plate, np.full(nstep, -scenario.load)])
+
+    def settings_in_force(
+        self, model: Any, settings: Mapping[str, SettingValue]
+    ) -> dict[str, SettingValue]:
+        opt, block = model.opt, 1  # the block's geom (the plate's has the same softness)
+        return {
+            "integrator": INTEGRATORS[opt.integrator],
+            "cone": CONES[opt.cone],
+            "impratio": float(opt.impratio),
+            "noslip_iterations": int(opt.noslip_iterations),
+            **_softness_in_force(
+                settings, "solref", "solimp", model.geom_solref[block], model.geom_solimp[block]
+            ),
+        }
 
     def set_mu(self, model: Any, scenario: Scenario, mu: float) -> None:
         model.geom_friction[:, 0] = mu

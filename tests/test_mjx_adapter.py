@@ -30,8 +30,8 @@ from engine_cases import (
 from mujoco import rollout
 
 from engines.base import RunSpec
-from engines.mjx_adapter import MjxEngine, mjx_xml
-from engines.mujoco_adapter import MujocoJoint
+from engines.mjx_adapter import MjxEngine
+from engines.mujoco_adapter import MujocoJoint, port_xml
 from reference import Scenario, Trajectory
 
 DT = 1e-5
@@ -109,7 +109,7 @@ def _c_creep(spec: RunSpec, noslip: int) -> float:
     """Creep of C MuJoCo on MJX's model of ``spec`` (``noslip_iterations`` set), over the
     spec's run: max |x - x_plate| / x_s."""
     s = spec.scenario
-    model = mujoco.MjModel.from_xml_string(mjx_xml(spec))
+    model = mujoco.MjModel.from_xml_string(port_xml(spec))
     model.opt.noslip_iterations = noslip
     qpos, qvel, _ = JOINT.initial_qpos_qvel(model, spec)
     state = np.zeros(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
@@ -140,8 +140,8 @@ def test_servo_conversion_is_the_pid() -> None:
     trajectory to 2.1e-14 x_s (measured). Bar 1e-12 x_s."""
     s = STICK_SLIP
     spec = ENGINE.run_spec(s, t_end=2 * s.period_b, dt=DT, friction="kinetic", profile="default")
-    model = mujoco.MjModel.from_xml_string(mjx_xml(spec))
-    assert model.nu == 3 and "pid" not in mjx_xml(spec)
+    model = mujoco.MjModel.from_xml_string(port_xml(spec))
+    assert model.nu == 3 and "pid" not in port_xml(spec)
     qpos, qvel, _ = JOINT.initial_qpos_qvel(model, spec)
     state = np.zeros(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     state[1:3], state[3:5] = qpos, qvel
@@ -173,8 +173,10 @@ def test_import_prints_nothing() -> None:
 
 
 def test_bad_precision() -> None:
-    with pytest.raises(ValueError, match="precision must be one of"):
-        MjxEngine(precision="float16")
+    with pytest.raises(ValueError, match="setting precision must be one of"):
+        ENGINE.run_spec(
+            STICK_SLIP, t_end=DT, dt=DT, profile="mine", settings={"precision": "float16"}
+        )
 
 
 def test_precision_is_recorded() -> None:
@@ -183,5 +185,5 @@ def test_precision_is_recorded() -> None:
 
     s = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)
     traj = ENGINE.simulate(s, t_end=20 * DT, dt=DT, friction="kinetic")
-    assert traj.meta["precision"] == "float32"
+    assert traj.meta["settings"]["precision"] == "float32"
     assert not jax.config.jax_enable_x64

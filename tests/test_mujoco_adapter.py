@@ -24,10 +24,10 @@ from engine_cases import (
 )
 
 from engines import REGISTRY
-from engines.mujoco_adapter import MujocoJoint
+from engines.mujoco_adapter import CONES, INTEGRATORS, MujocoJoint
 from reference import Scenario, Trajectory
 
-pytest.importorskip("mujoco")
+mujoco = pytest.importorskip("mujoco")
 
 DT = 1e-5
 VARIANTS = ("mujoco-joint", "mujoco-contact")
@@ -232,3 +232,85 @@ def test_an_unstable_run_is_failed_with_mujocos_warning(
     failed = [t for t in trajs if not t.ok]
     assert failed and failed[0].message.startswith("MuJoCo: Nan, Inf or huge value in ")
     assert all(t is failed[0] for t in failed)  # advanced no further
+
+
+#: A fresh MuJoCo model with MuJoCo's defaults: a body on a slide joint with dry friction
+#: (its frictionloss row has the joint's solref/solimp) and a geom (a contact's).
+FRESH_MJCF = """<mujoco><worldbody><body>
+  <joint type="slide" frictionloss="1"/><geom size="1" mass="1"/>
+</body></worldbody></mujoco>"""
+
+
+def test_declared_defaults_are_mujocos() -> None:
+    """Both variants' declared defaults are what a fresh MuJoCo model holds, bit for bit
+    (the ``_steps`` time constants are the adapter's, off by default), and the integrator
+    and cone choices are MJCF's names in MuJoCo's enum order."""
+    fresh = mujoco.MjModel.from_xml_string(FRESH_MJCF)
+    opt = fresh.opt
+    option = {
+        "integrator": INTEGRATORS[opt.integrator],
+        "cone": CONES[opt.cone],
+        "impratio": opt.impratio,
+        "noslip_iterations": opt.noslip_iterations,
+    }
+    rows = {
+        "mujoco-joint": ("solreffriction", "solimpfriction", fresh.dof_solref, fresh.dof_solimp),
+        "mujoco-contact": ("solref", "solimp", fresh.geom_solref, fresh.geom_solimp),
+    }
+    for name, (ref, imp, solref, solimp) in rows.items():
+        defaults = REGISTRY[name].settings_space.defaults()
+        expected = {k: v for k, v in option.items() if k in defaults} | {
+            f"{ref}_timeconst": solref[0, 0],
+            f"{ref}_timeconst_steps": 0.0,
+            f"{imp}_dmin": solimp[0, 0],
+            f"{imp}_dmax": solimp[0, 1],
+        }
+        assert defaults == expected, name
+    for attribute, names in (("integrator", INTEGRATORS), ("cone", CONES)):
+        for index, word in enumerate(names):
+            model = mujoco.MjModel.from_xml_string(
+                FRESH_MJCF.replace("<worldbody>", f'<option {attribute}="{word}"/><worldbody>')
+            )
+            assert getattr(model.opt, attribute) == index, word
+
+
+#: Every setting of each variant away from its default (the ``_steps`` one below).
+CHANGED = {
+    "mujoco-joint": {
+        "integrator": "implicitfast",
+        "noslip_iterations": 2,
+        "solreffriction_timeconst": 5e-3,
+        "solimpfriction_dmin": 0.5,
+        "solimpfriction_dmax": 0.6,
+    },
+    "mujoco-contact": {
+        "integrator": "RK4",
+        "cone": "elliptic",
+        "impratio": 10.0,
+        "noslip_iterations": 2,
+        "solref_timeconst": 5e-3,
+        "solimp_dmin": 0.5,
+        "solimp_dmax": 0.6,
+    },
+}
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_changed_settings_reach_mujoco(name: str) -> None:
+    """Settings away from their defaults are what the compiled model holds (read back into
+    ``meta["settings"]``) and change the run; a time constant in steps is that many dt."""
+    s, engine = STICK_SLIP, REGISTRY[name]
+    changed = CHANGED[name]
+    assert set(changed) | {k for k in engine.settings_space if k.endswith("_steps")} == set(
+        engine.settings_space
+    )
+    kwargs = {"t_end": 300 * DT, "dt": DT, "friction": "kinetic"}
+    default = engine.simulate(s, profile="default", **kwargs)
+    run = engine.simulate(s, profile="changed", settings=changed, **kwargs)
+    assert run.ok and run.meta["settings"] == engine.settings_space.point(changed)
+    assert default.meta["settings"] == engine.settings_space.defaults()
+    assert not np.array_equal(run.x, default.x)
+    steps = next(k for k in engine.settings_space if k.endswith("_steps"))
+    scaled = engine.simulate(s, profile="scaled", settings={steps: 3.0}, **kwargs)
+    assert scaled.meta["settings"][steps.removesuffix("_steps")] == 3.0 * DT
+    assert not np.array_equal(scaled.x, default.x)

@@ -31,8 +31,8 @@ from engine_cases import (
 )
 from mujoco import rollout
 
-from engines.mjwarp_adapter import MujocoWarp, warp_xml
-from engines.mujoco_adapter import MujocoJoint
+from engines.mjwarp_adapter import MujocoWarp
+from engines.mujoco_adapter import MujocoJoint, port_xml
 from reference import Trajectory
 
 DT = 1e-5
@@ -105,7 +105,7 @@ def _c_creep(spec_steps: int, noslip: int) -> float:
     ``noslip_iterations`` set) over ``spec_steps`` steps: max |x - x_plate| / x_s."""
     s = CONTINUOUS_STICK
     spec = ENGINE.run_spec(s, t_end=spec_steps * DT, dt=DT, friction="static")
-    model = mujoco.MjModel.from_xml_string(warp_xml(spec))
+    model = mujoco.MjModel.from_xml_string(port_xml(spec))
     model.opt.noslip_iterations = noslip
     qpos, qvel, _ = JOINT.initial_qpos_qvel(model, spec)
     state = np.zeros(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
