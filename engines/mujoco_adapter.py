@@ -53,6 +53,7 @@ __all__ = [
     "CONES",
     "CONTACT_SETTINGS",
     "CONTACT_TUNED",
+    "INTEGRATOR",
     "INTEGRATORS",
     "JOINT_SETTINGS",
     "JOINT_TUNED",
@@ -106,7 +107,7 @@ NOSLIP_ITERATIONS = Setting(
 )
 
 
-def softness_settings(solref: str, solimp: str, rows: str) -> tuple[Setting, ...]:
+def _softness_settings(solref: str, solimp: str, rows: str) -> tuple[Setting, ...]:
     """The settings of a constraint's softness, MuJoCo's ``solref`` and ``solimp`` of the
     ``rows`` (named by their MJCF attributes ``solref``, ``solimp``): the time constant
     solref[0] in seconds or in steps of dt, and the impedances solimp[0:2] (dmin, dmax).
@@ -155,7 +156,7 @@ def softness_settings(solref: str, solimp: str, rows: str) -> tuple[Setting, ...
 JOINT_SETTINGS = SettingsSpace(
     INTEGRATOR,
     NOSLIP_ITERATIONS,
-    *softness_settings("solreffriction", "solimpfriction", "frictionloss row"),
+    *_softness_settings("solreffriction", "solimpfriction", "frictionloss row"),
 )
 #: ``mujoco-joint``'s ``"tuned"`` profile: its changes to `JOINT_SETTINGS`' defaults.
 JOINT_TUNED: dict[str, SettingValue] = {
@@ -191,7 +192,7 @@ CONTACT_SETTINGS = SettingsSpace(
         log=True,
     ),
     NOSLIP_ITERATIONS,
-    *softness_settings("solref", "solimp", "contact's normal and friction rows"),
+    *_softness_settings("solref", "solimp", "contact's normal and friction rows"),
 )
 #: ``mujoco-contact``'s ``"tuned"`` profile: its changes to `CONTACT_SETTINGS`' defaults.
 CONTACT_TUNED: dict[str, SettingValue] = {

@@ -30,8 +30,9 @@ from engine_cases import (
 from mujoco import rollout
 
 from engines.base import RunSpec
-from engines.mjx_adapter import MjxEngine
-from engines.mujoco_adapter import MujocoJoint, port_xml
+from engines.mjx_adapter import INTEGRATORS, MjxEngine, _mjx
+from engines.mujoco_adapter import INTEGRATORS as MUJOCO_INTEGRATORS
+from engines.mujoco_adapter import JOINT_SETTINGS, MujocoJoint, port_xml
 from reference import Scenario, Trajectory
 
 DT = 1e-5
@@ -187,3 +188,69 @@ def test_precision_is_recorded() -> None:
     traj = ENGINE.simulate(s, t_end=20 * DT, dt=DT, friction="kinetic")
     assert traj.meta["settings"]["precision"] == "float32"
     assert not jax.config.jax_enable_x64
+
+
+#: A fresh MuJoCo model with MuJoCo's defaults: a body on a slide joint with dry friction.
+FRESH_MJCF = """<mujoco>{option}<worldbody><body>
+  <joint type="slide" frictionloss="1"/><geom size="1" mass="1"/>
+</body></worldbody></mujoco>"""
+
+
+def test_declared_defaults_are_mjxs() -> None:
+    """The declared defaults are what MJX makes of a fresh MuJoCo model, at JAX's default
+    precision (float32: the time constant 0.02 is float32's 0.02 there); MJX's integrators
+    are those its ``put_model`` takes (all of MuJoCo's but implicit); and the one MuJoCo
+    setting of mujoco-joint's MJX does not declare, noslip_iterations, MJX's model lacks."""
+    import jax.numpy as jnp
+
+    mjx = _mjx()
+    mx = mjx.put_model(mujoco.MjModel.from_xml_string(FRESH_MJCF.format(option="")))
+    real = mx.dof_solref.dtype.type  # JAX's default precision
+    held = {
+        "integrator": MUJOCO_INTEGRATORS[int(mx.opt.integrator)],
+        "solreffriction_timeconst": float(mx.dof_solref[0, 0]),
+        "solreffriction_timeconst_steps": 0.0,  # the adapter's: off
+        "solimpfriction_dmin": float(mx.dof_solimp[0, 0]),
+        "solimpfriction_dmax": float(mx.dof_solimp[0, 1]),
+        "precision": str(jnp.asarray(1.0).dtype),
+    }
+    defaults = ENGINE.settings_space.defaults()
+    assert {k: float(real(v)) if isinstance(v, float) else v for k, v in defaults.items()} == held
+    assert set(ENGINE.settings_space) - {"precision"} == set(JOINT_SETTINGS) - {"noslip_iterations"}
+    assert not hasattr(mx.opt, "noslip_iterations")
+    for word in MUJOCO_INTEGRATORS:
+        model = mujoco.MjModel.from_xml_string(
+            FRESH_MJCF.format(option=f'<option integrator="{word}"/>')
+        )
+        if word in INTEGRATORS:
+            mjx.put_model(model)
+        else:
+            with pytest.raises(NotImplementedError):
+                mjx.put_model(model)
+
+
+def test_changed_settings_reach_mjx() -> None:
+    """A changed frictionloss softness is what MJX's model holds (read back into
+    ``meta["settings"]``, in float32) and changes the run; a time constant in steps is
+    that many dt. (The integrator and precision are static to JAX: each would compile the
+    scan again, 30-60 s, so they are not run here.)"""
+    s = STICK_SLIP
+    kwargs = {"t_end": 300 * DT, "dt": DT, "friction": "kinetic"}
+    changed = {
+        "solreffriction_timeconst": 5e-3,
+        "solimpfriction_dmin": 0.5,
+        "solimpfriction_dmax": 0.6,
+    }
+    default = ENGINE.simulate(s, profile="default", **kwargs)
+    run = ENGINE.simulate(s, profile="changed", settings=changed, **kwargs)
+    scaled = ENGINE.simulate(
+        s, profile="scaled", settings={"solreffriction_timeconst_steps": 3.0}, **kwargs
+    )
+    point = ENGINE.settings_space.point(changed)
+    assert run.ok and run.meta["settings"] == {
+        k: float(np.float32(v)) if isinstance(v, float) and k in changed else v
+        for k, v in point.items()
+    }
+    assert scaled.meta["settings"]["solreffriction_timeconst"] == float(np.float32(3.0 * DT))
+    assert not np.array_equal(run.x, default.x)
+    assert not np.array_equal(scaled.x, default.x)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -31,8 +32,8 @@ from engine_cases import (
 )
 from mujoco import rollout
 
-from engines.mjwarp_adapter import MujocoWarp
-from engines.mujoco_adapter import MujocoJoint, port_xml
+from engines.mjwarp_adapter import MujocoWarp, _warp
+from engines.mujoco_adapter import INTEGRATORS, JOINT_SETTINGS, MujocoJoint, port_xml
 from reference import Trajectory
 
 DT = 1e-5
@@ -179,3 +180,67 @@ def test_kernels_are_in_warps_cache() -> None:
     root = Path(os.environ.get("WARP_CACHE_PATH", user_cache)).resolve()
     assert cache.resolve() == root / wp.config.version
     assert any(cache.glob("wp_*"))
+
+
+#: A fresh MuJoCo model with MuJoCo's defaults: a body on a slide joint with dry friction.
+FRESH_MJCF = """<mujoco>{option}<worldbody><body>
+  <joint type="slide" frictionloss="1"/><geom size="1" mass="1"/>
+</body></worldbody></mujoco>"""
+
+
+def _put(option: str = "") -> Any:
+    """MuJoCo Warp's model (on the CPU device) of the fresh MuJoCo model with ``option``."""
+    wp, mjw = _warp()
+    with wp.ScopedDevice("cpu"):
+        return mjw.put_model(mujoco.MjModel.from_xml_string(FRESH_MJCF.format(option=option)))
+
+
+def test_declared_defaults_are_mujoco_warps() -> None:
+    """MuJoCo Warp declares mujoco-joint's settings, whose defaults are what it makes of a
+    fresh MuJoCo model (in float32, its precision), and it takes every integrator."""
+    assert ENGINE.settings_space is JOINT_SETTINGS
+    m = _put()
+    solref, solimp = m.dof_solref.numpy()[0, 0], m.dof_solimp.numpy()[0, 0]
+    held = {
+        "integrator": INTEGRATORS[m.opt.integrator],
+        "noslip_iterations": m.opt.noslip_iterations,
+        "solreffriction_timeconst": float(solref[0]),
+        "solreffriction_timeconst_steps": 0.0,  # the adapter's: off
+        "solimpfriction_dmin": float(solimp[0]),
+        "solimpfriction_dmax": float(solimp[1]),
+    }
+    defaults = ENGINE.settings_space.defaults()
+    as_float32 = {
+        k: float(np.float32(v)) if isinstance(v, float) else v for k, v in defaults.items()
+    }
+    assert as_float32 == held
+    for index, word in enumerate(INTEGRATORS):
+        assert _put(f'<option integrator="{word}"/>').opt.integrator == index
+
+
+def test_changed_settings_reach_mujoco_warp() -> None:
+    """Changed settings are what MuJoCo Warp's model holds (read back into
+    ``meta["settings"]``, in float32) and change the run; a time constant in steps is that
+    many dt. (A changed integrator loads other kernels, compiled on a first run: not run
+    here.)"""
+    s = STICK_SLIP
+    kwargs = {"t_end": 100 * DT, "dt": DT, "friction": "kinetic"}
+    changed = {
+        "noslip_iterations": 2,
+        "solreffriction_timeconst": 5e-3,
+        "solimpfriction_dmin": 0.5,
+        "solimpfriction_dmax": 0.6,
+    }
+    default = ENGINE.simulate(s, profile="default", **kwargs)
+    run = ENGINE.simulate(s, profile="changed", settings=changed, **kwargs)
+    scaled = ENGINE.simulate(
+        s, profile="scaled", settings={"solreffriction_timeconst_steps": 3.0}, **kwargs
+    )
+    point = ENGINE.settings_space.point(changed)
+    assert run.ok and run.meta["settings"] == {
+        k: float(np.float32(v)) if isinstance(v, float) and k in changed else v
+        for k, v in point.items()
+    }
+    assert scaled.meta["settings"]["solreffriction_timeconst"] == float(np.float32(3.0 * DT))
+    assert not np.array_equal(run.x, default.x)
+    assert not np.array_equal(scaled.x, default.x)
