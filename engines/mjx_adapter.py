@@ -97,7 +97,7 @@ SETTINGS = SettingsSpace(
 #: The ``"tuned"`` profile: mujoco-joint's changes (`JOINT_TUNED`, each measured there)
 #: that MJX has; measured in MJX as a whole, 1.233e-3 x_s of error on the stick-slip case
 #: at dt = 1e-5 (float32; tests/test_mjx_adapter.py). Not changed, measured: float64 gives
-#: the same error (README) at twice the compilations.
+#: the same error (1.233e-3 x_s, README), and its scans compile again (30-60 s each).
 TUNED_SETTINGS: dict[str, SettingValue] = {
     name: value for name, value in JOINT_TUNED.items() if name in SETTINGS
 }
