@@ -79,13 +79,18 @@ __all__ = ["CHUNK", "PRECISIONS", "SETTINGS", "TUNED_SETTINGS", "MjxEngine"]
 CHUNK = 200
 #: Floating-point precisions of the JAX computation.
 PRECISIONS = ("float32", "float64")
-#: The integrators MJX's ``put_model`` takes (it raises NotImplementedError for implicit).
-INTEGRATORS = ("Euler", "RK4", "implicitfast", "discrete")
+#: The integrators MJX steps: MuJoCo's but implicit (``put_model`` raises
+#: NotImplementedError) and discrete (``put_model`` takes it, ``step`` raises).
+INTEGRATORS = ("Euler", "RK4", "implicitfast")
 
 #: MJX's settings on mujoco-joint's model: MuJoCo's that MJX honours (`JOINT_SETTINGS`
 #: without noslip_iterations; the integrators it has) and its precision.
 SETTINGS = SettingsSpace(
-    replace(INTEGRATOR, choices=INTEGRATORS, meaning="MJX's integrator (MuJoCo's but implicit)"),
+    replace(
+        INTEGRATOR,
+        choices=INTEGRATORS,
+        meaning="MJX's integrator (MuJoCo's but implicit and discrete, which MJX has not)",
+    ),
     *(s for name, s in JOINT_SETTINGS.items() if name.startswith(("solref", "solimp"))),
     Setting(
         "precision",
@@ -97,7 +102,10 @@ SETTINGS = SettingsSpace(
 #: The ``"tuned"`` profile: mujoco-joint's changes (`JOINT_TUNED`, each measured there)
 #: that MJX has; measured in MJX as a whole, 1.233e-3 x_s of error on the stick-slip case
 #: at dt = 1e-5 (float32; tests/test_mjx_adapter.py). Not changed, measured: float64 gives
-#: the same error (1.233e-3 x_s, README), and its scans compile again (30-60 s each).
+#: the same error (1.233e-3 x_s, README), and its scans compile again (30-60 s each);
+#: Euler stays, as in C MuJoCo: with the tuned rest, over the stick-slip case's first 2800
+#: steps (kinetic, against its one-coefficient system) 1.33e-3 x_s against 2.8e-2 (RK4)
+#: and 3.0e-3 (implicitfast).
 TUNED_SETTINGS: dict[str, SettingValue] = {
     name: value for name, value in JOINT_TUNED.items() if name in SETTINGS
 }

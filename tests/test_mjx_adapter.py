@@ -199,8 +199,10 @@ FRESH_MJCF = """<mujoco>{option}<worldbody><body>
 def test_declared_defaults_are_mjxs() -> None:
     """The declared defaults are what MJX makes of a fresh MuJoCo model, at JAX's default
     precision (float32: the time constant 0.02 is float32's 0.02 there); MJX's integrators
-    are those its ``put_model`` takes (all of MuJoCo's but implicit); and the one MuJoCo
-    setting of mujoco-joint's MJX does not declare, noslip_iterations, MJX's model lacks."""
+    are those it steps (a step traced, not compiled: MuJoCo's but implicit, which
+    ``put_model`` refuses, and discrete, which ``step`` does); and the one MuJoCo setting
+    of mujoco-joint's MJX does not declare, noslip_iterations, MJX's model lacks."""
+    import jax
     import jax.numpy as jnp
 
     mjx = _mjx()
@@ -218,15 +220,20 @@ def test_declared_defaults_are_mjxs() -> None:
     assert {k: float(real(v)) if isinstance(v, float) else v for k, v in defaults.items()} == held
     assert set(ENGINE.settings_space) - {"precision"} == set(JOINT_SETTINGS) - {"noslip_iterations"}
     assert not hasattr(mx.opt, "noslip_iterations")
+
+    def step(model: mujoco.MjModel) -> None:
+        m = mjx.put_model(model)
+        jax.eval_shape(mjx.step, m, mjx.make_data(m))
+
     for word in MUJOCO_INTEGRATORS:
         model = mujoco.MjModel.from_xml_string(
             FRESH_MJCF.format(option=f'<option integrator="{word}"/>')
         )
         if word in INTEGRATORS:
-            mjx.put_model(model)
+            step(model)
         else:
             with pytest.raises(NotImplementedError):
-                mjx.put_model(model)
+                step(model)
 
 
 def test_changed_settings_reach_mjx() -> None:
