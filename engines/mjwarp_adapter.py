@@ -12,6 +12,9 @@ plate's ``pid`` actuator becomes the position, velocity and motor actuators it s
 
 Settings: mujoco-joint's (`JOINT_SETTINGS`: MuJoCo Warp has every integrator and the NoSlip
 solver, though not NoSlip under the discrete integrator, a failed run with its message).
+Euler stays, as in C MuJoCo: with the tuned rest, over the stick-slip case's first 1000
+steps (kinetic, against its one-coefficient system, dt = 1e-5) 9.5e-4 x_s against 2.8e-2
+(RK4) and 2.6e-3 (implicit, implicitfast).
 Profiles: ``tuned`` is mujoco-joint's (Euler, frictionloss ``solref`` 2 dt and ``solimp``
 0.99, one NoSlip sweep; each measured in C MuJoCo, see `JOINT_TUNED`), measured here
 in MuJoCo Warp as a whole and for NoSlip alone. As a whole: 1.227e-3 x_s of error on the
