@@ -100,8 +100,8 @@ INTEGRATOR = Setting(
 NOSLIP_ITERATIONS = Setting(
     "noslip_iterations",
     0,
-    "passes of the NoSlip solver, which re-solves the friction rows without their softness "
-    "after the main solver (0 turns it off; MuJoCo takes any count >= 0)",
+    "the passes of the NoSlip solver, which re-solves the friction rows without their "
+    "softness after the main solver (0 turns it off; MuJoCo takes any count >= 0)",
     low=0,
     high=100,
 )
@@ -120,8 +120,8 @@ def _softness_settings(solref: str, solimp: str, rows: str) -> tuple[Setting, ..
         Setting(
             f"{solref}_timeconst",
             0.02,
-            f"{solref}[0], the time constant of the {rows} (a stiffer constraint below; "
-            "MuJoCo raises one under 2 dt to 2 dt, its refsafe; narrower than MuJoCo's > 0)",
+            f"the time constant of the {rows}, {solref}[0] (smaller: stiffer; MuJoCo's "
+            "refsafe raises one under 2 dt to 2 dt; MuJoCo takes any > 0)",
             unit="s",
             low=1e-6,
             high=1.0,
@@ -130,22 +130,22 @@ def _softness_settings(solref: str, solimp: str, rows: str) -> tuple[Setting, ..
         Setting(
             f"{solref}_timeconst_steps",
             0.0,
-            f"{solref}[0] as this many steps of dt, in place of {solref}_timeconst, where "
-            "above 0 (0: off; under 2, MuJoCo's refsafe raises it to 2)",
+            f"the time constant {solref}[0] as this many steps of dt, in place of "
+            f"{solref}_timeconst, where above 0 (0: off; refsafe raises one under 2 to 2)",
             low=0.0,
             high=100.0,
         ),
         Setting(
             f"{solimp}_dmin",
             0.9,
-            f"{solimp}[0], the impedance of the {rows} at zero violation (closer to 1: harder)",
+            f"the impedance of the {rows} at zero violation, {solimp}[0] (nearer 1: harder)",
             low=low,
             high=high,
         ),
         Setting(
             f"{solimp}_dmax",
             0.95,
-            f"{solimp}[1], the impedance of the {rows} at full violation (closer to 1: harder)",
+            f"the impedance of the {rows} at full violation, {solimp}[1] (nearer 1: harder)",
             low=low,
             high=high,
         ),
@@ -185,8 +185,8 @@ CONTACT_SETTINGS = SettingsSpace(
     Setting(
         "impratio",
         1.0,
-        "friction-to-normal impedance ratio of elliptic cones: above 1 the friction rows "
-        "are harder than the normal row (narrower than MuJoCo's > 0)",
+        "the friction-to-normal impedance ratio of elliptic cones: above 1 the friction "
+        "rows are harder than the normal row (MuJoCo takes any > 0)",
         low=0.1,
         high=1000.0,
         log=True,
