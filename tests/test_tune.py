@@ -131,8 +131,10 @@ def test_interrupted_study_resumes_with_no_trial_lost_or_repeated(tmp_path: Path
             assert time.monotonic() < deadline, "no 4 trials within 2 minutes"
             time.sleep(0.2)
         os.killpg(proc.pid, signal.SIGINT)
-        assert proc.wait(timeout=120) == 130
-        assert "--resume" in (proc.stderr.read() if proc.stderr else "")
+        code = proc.wait(timeout=120)
+        stderr = proc.stderr.read() if proc.stderr else ""
+        assert code == 130, stderr
+        assert "the finished trials are kept in" in stderr and "--resume" in stderr
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

@@ -136,7 +136,7 @@ def tune_command(
     if mode not in variant.capabilities.friction_modes:
         _fail(f"--friction must be one of {list(variant.capabilities.friction_modes)} for "
               f"{engine}, got {mode!r}")  # fmt: skip
-    study = Tune(engine, mode, suite.scenarios[0], metric, dt_range, trials, seed)
+    study = Tune(engine, mode, suite.scenarios[0], metric, dt_range, trials, tol, seed)
     try:
         study.validate()
         runs = trials + scan_size(study)

@@ -158,10 +158,11 @@ def pareto_figure(tune: Tune, trials: Sequence[Trial], chosen: Chosen) -> Figure
     ax.step([t.cost for t in line], [t.error for t in line], where="post", color="k", lw=1,
             label="front (no trial is both cheaper and more accurate)", zorder=1)  # fmt: skip
     for profile, marker in (("default", "s"), ("tuned", "D")):
-        for t in (t for t in ok if t.profile == profile):
-            ax.scatter(t.cost, t.error, marker=marker, s=80, facecolors="none",
-                       edgecolors="tab:red", linewidths=1.5, zorder=3,
-                       label=f"{profile} profile at dt {t.dt:.3g} s")  # fmt: skip
+        mine = [t for t in ok if t.profile == profile]
+        steps = ", ".join(f"{t.dt:.2g}" for t in sorted(mine, key=lambda t: t.dt))
+        ax.scatter([t.cost for t in mine], [t.error for t in mine], marker=marker, s=80,
+                   facecolors="none", edgecolors="tab:red", linewidths=1.5, zorder=3,
+                   label=f"{profile} profile at dt {steps} s")  # fmt: skip
     best = chosen.trial
     ax.scatter(best.cost, best.error, marker="*", s=220, color="tab:orange", edgecolors="k",
                zorder=4, label=f"best.toml: trial {best.number}, dt {best.dt:.3g} s")  # fmt: skip

@@ -7,9 +7,12 @@ objectives -- the chosen error metric against the reference (`compare.metrics`) 
 wall time per simulated second -- stored as a journal file (``study.log``), so that an
 interrupted study resumes (`run_study` with ``resume``): the trials finished are kept,
 the ones cut short are run again under their own numbers with their own settings, and new
-ones are asked until the budget is reached -- no trial lost or repeated. Its first two
-trials are the engine's ``default`` and ``tuned`` profiles at the geometric middle of the
-dt range, so the front is seen against them. A trial whose run fails (a crash, a NaN, a
+ones are asked until the budget is reached -- no trial lost or repeated. Its first trials
+are the engine's built-in profiles (`Tune.first_trials`: the default at the middle of the
+dt range, the tuned one there and across the range), so the front is seen against them
+and the search starts from them. The sampler (multivariate TPE) treats a trial
+above the user's tolerance as infeasible, so that the search crowds where the cheapest
+acceptable settings are. A trial whose run fails (a crash, a NaN, a
 solver failure: a failed `reference.Trajectory`) or whose metric is not a number is a
 trial of state FAIL with its message, not a dead study.
 
@@ -62,6 +65,8 @@ METRICS = (
 )
 #: The search parameter that is the step, beside the declared settings.
 DT_PARAM = "dt"
+#: Steps across the dt range the tuned profile is a first trial at (odd: one is the middle).
+TUNED_STEPS = 5
 #: The study's name in its storage, and the files of a study's directory.
 STUDY_NAME = "stickslip-tune"
 JOURNAL_NAME = "study.log"
@@ -84,6 +89,10 @@ class Tune:
         The steps searched [s], log-uniformly, low to high.
     trials : int
         The budget: trials in all, the ones of an interrupted study included.
+    tolerance : float
+        The error the user accepts: the sampler treats a trial above it as infeasible
+        (TPE's constraints), so the search crowds where the cheapest acceptable settings
+        are, not along the whole front.
     seed : int
         The sampler's seed.
     """
@@ -94,6 +103,7 @@ class Tune:
     metric: str
     dt_range: tuple[float, float]
     trials: int
+    tolerance: float
     seed: int = 0
 
     @property
@@ -102,9 +112,22 @@ class Tune:
 
     @property
     def dt_middle(self) -> float:
-        """The geometric middle of the dt range: the step of the default and tuned trials."""
+        """The geometric middle of the dt range: the step of the default profile's trial."""
         low, high = self.dt_range
         return math.sqrt(low * high)
+
+    def first_trials(self) -> list[tuple[str, float]]:
+        """The built-in profiles the study starts from, (profile, dt): the default at the
+        middle of the dt range, then the tuned profile there and at `TUNED_STEPS` - 1
+        more steps log-spaced across the range (coarsest first) -- the front a user has
+        without tuning, for the search to beat; as many as the budget leaves room for
+        beside one search."""
+        steps = np.geomspace(*self.dt_range, TUNED_STEPS)[::-1]
+        middle = TUNED_STEPS // 2
+        steps[middle] = self.dt_middle  # the default's step exactly (geomspace rounds it)
+        order = [middle, *(i for i in range(TUNED_STEPS) if i != middle)]
+        firsts = [("default", self.dt_middle), *(("tuned", float(steps[i])) for i in order)]
+        return firsts[: self.trials - 1]
 
     def validate(self) -> None:
         """Check the request as a whole.
@@ -163,6 +186,7 @@ class Tune:
             "metric": self.metric,
             "dt_range": list(self.dt_range),
             "trials": self.trials,
+            "tolerance": self.tolerance,
             "seed": self.seed,
         }
 
@@ -271,14 +295,13 @@ def run_study(
         directions=["minimize", "minimize"],
         load_if_exists=resume,
     )
-    engine, middle = tune.engine, tune.dt_middle
+    engine = tune.engine
     if not study.trials:
-        for profile in PROFILES:
-            study.enqueue_trial({**engine.profile_settings(profile), DT_PARAM: middle},
+        for profile, dt in tune.first_trials():
+            study.enqueue_trial({**engine.profile_settings(profile), DT_PARAM: dt},
                                 user_attrs={"profile": profile})  # fmt: skip
     distributions = tune.distributions()
     sol = solve_reference(tune)
-    t_end = tune.scenario.t_end
     done = [t for t in study.trials if t.state.is_finished()]
     cut_short = [t for t in study.trials if t.state == TrialState.RUNNING]
 
@@ -299,7 +322,7 @@ def run_study(
     threads = max(sum(client.nthreads().values()), 1)
     for number, result, error in as_finished(client, calls(), window=threads):
         outcome = result or {"status": "failed", "message": error or "no result"}
-        trials[number] = _told(study, asked.pop(number), outcome, tune.metric, t_end)
+        trials[number] = _told(study, asked.pop(number), outcome, tune)
         if progress is not None:
             progress(trials[number], len(trials), tune.trials)
     return [trials[n] for n in sorted(trials)]
@@ -345,21 +368,25 @@ def _call(tune: Tune, number: int, params: Mapping[str, Any], sol: Solution) -> 
     return Call(number, evaluate, (tune.scenario, sol, job, tune.metric), key)
 
 
-def _told(study: Any, trial: Any, outcome: Mapping[str, Any], metric: str, t_end: float) -> Trial:
+def _told(study: Any, trial: Any, outcome: Mapping[str, Any], tune: Tune) -> Trial:
     """Tell the study ``trial``'s outcome (FAIL for a failed run or a metric that is not a
-    number) and return it as a `Trial`. What the run gave is kept in the trial's user
-    attributes first: a study cut short between the two runs the trial again."""
+    number; feasible where the error is within the tolerance) and return it as a `Trial`.
+    What the run gave is kept in the trial's user attributes first: a study cut short
+    between the two runs the trial again."""
+    metric, t_end = tune.metric, tune.scenario.t_end
     from optuna.trial import TrialState
 
     error, wall = float(outcome.get("error", math.nan)), float(outcome.get("wall_time", math.nan))
     status, message = str(outcome["status"]), str(outcome.get("message", ""))
     if status == "ok" and not math.isfinite(error):
         status, message = "failed", f"the run gave no {metric} (not a number)"
-    attrs = {"status": status, "message": message, "creep": outcome.get("creep", math.nan),
-             "wall_time": wall, "steps": outcome.get("steps", 0)}  # fmt: skip
+    attrs = {"status": status, "message": message, "error": error,
+             "creep": outcome.get("creep", math.nan), "wall_time": wall,
+             "steps": outcome.get("steps", 0)}  # fmt: skip
     for key, value in attrs.items():
         trial.set_user_attr(key, value)
     if status == "ok":
+        trial.set_constraint("tolerance", error - tune.tolerance)
         frozen = study.tell(trial, [error, wall / t_end])
     else:
         frozen = study.tell(trial, state=TrialState.FAIL)
