@@ -174,7 +174,9 @@ def test_a_task_that_raises_is_a_failed_row(
     planned = plan(spec, ["pymunk"])
     monkeypatch.setattr(EngineRun, "validate", lambda self, scenario: None)
     monkeypatch.setattr(
-        suite_run, "plan", lambda s, engines: [*planned, bad] if s is spec else plan(s, engines)
+        suite_run,
+        "plan",
+        lambda s, engines, settings=(): [*planned, bad] if s is spec else plan(s, engines),
     )
     done = run_suite(suite, tmp_path / "out", workers=1)
     rows = pd.read_parquet(done.outputs.results)
