@@ -56,6 +56,26 @@ def test_compare_runs_the_plug_in_beside_a_built_in_engine(tmp_path: Path) -> No
     assert "example-euler" in (out / "report.html").read_text()
 
 
+def test_tune_searches_the_plug_ins_declared_settings(tmp_path: Path) -> None:
+    """``stickslip tune example-euler``: its one declared setting and dt are searched on
+    Dask workers; explicit Euler, which gains energy, is measured worse than the default
+    semi-implicit step at the same dt (the sensitivity scan), and best.toml names the
+    plug-in's table."""
+    out = tmp_path / "tune"
+    done = subprocess.run(
+        [str(BIN / "stickslip"), "tune", "example-euler", *CASE, "--trials", "8",
+         "--workers", "1", "--out", str(out)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    trials = pd.read_parquet(out / "trials.parquet")
+    assert len(trials) == 8 and set(trials["integrator"]) <= {"semi-implicit", "explicit"}
+    scan = pd.read_parquet(out / "sensitivity.parquet")
+    by = scan[scan["name"] == "integrator"].set_index("value")["error"]
+    assert by["explicit"] > by["semi-implicit"]
+    assert "[example-euler]" in (out / "best.toml").read_text()
+
+
 def test_a_sweep_runs_the_plug_in_on_dask_workers(tmp_path: Path) -> None:
     out = tmp_path / "atlas"
     done = subprocess.run(

@@ -326,7 +326,8 @@ def _fit_y(ax: object, ts: Sequence[np.ndarray], ys: Sequence[np.ndarray], _unit
 def error_vs_dt_figure(name: str, results: pd.DataFrame, tolerance: float) -> Figure | None:
     """`ERROR_METRIC` against dt, one line per engine's headline mode (log-log).
 
-    The tuned profile solid, the default profile dashed, each engine one colour; the
+    The tuned profile solid, the default profile dashed, a user's settings profile dotted,
+    each engine one colour; the
     tolerance as a horizontal line; the legend outside the axes. None when the scenario
     has no successful run of a headline mode.
     """
@@ -346,8 +347,10 @@ def error_vs_dt_figure(name: str, results: pd.DataFrame, tolerance: float) -> Fi
         return None
     fig = MplFigure(layout="constrained", figsize=(9, 3.6))
     ax = fig.add_subplot()
+    own = [p for p in dict.fromkeys(rows["profile"]) if p not in ("tuned", "default")]
+    styles = [("tuned", "-"), ("default", "--"), *((p, ":") for p in own)]
     for i, variant in enumerate(dict.fromkeys(rows["variant"])):
-        for profile, style in (("tuned", "-"), ("default", "--")):
+        for profile, style in styles:
             grp = rows[(rows["variant"] == variant) & (rows["profile"] == profile)].sort_values(
                 "dt"
             )
@@ -368,7 +371,8 @@ def error_vs_dt_figure(name: str, results: pd.DataFrame, tolerance: float) -> Fi
         fig,
         f"{name}: error vs dt",
         "Each engine's mode closest to the paper's law (native, else the switch emulation): "
-        "tuned solid, default dashed. Below the dotted line a run meets the tolerance.",
+        "tuned solid, default dashed, your settings files' profiles dotted. Below the "
+        "dotted red line a run meets the tolerance.",
     )
 
 
