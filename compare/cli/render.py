@@ -306,12 +306,16 @@ def print_tune(summary: dict[str, Any], defaults: dict[str, Any], files: Sequenc
         markup=False, highlight=False, soft_wrap=True,
     )  # fmt: skip
     tuned = summary["tuned_error_at_best_dt"]
-    verdict = "at most" if summary["best_beats_tuned"] else "ABOVE"
-    out_console.print(
-        f"the built-in tuned profile at the same dt: {metric} {tuned:.4g}; best.toml is "
-        f"{verdict} its error",
-        markup=False, highlight=False, soft_wrap=True,
-    )  # fmt: skip
+    line = f"the built-in tuned profile at the same dt: {metric} {tuned:.4g}; best.toml is "
+    if summary["best_beats_tuned"]:
+        line += "at most its error"
+    else:
+        line += (
+            f"ABOVE its error: {summary['trials']} trials found no settings as good at this "
+            "step (the tuned profile there is as cheap and more accurate); --trials more, "
+            "and --resume, search further"
+        )
+    out_console.print(line, markup=False, highlight=False, soft_wrap=True)
     table = Table(title="the front: no trial is both cheaper and more accurate",
                   box=box.SIMPLE_HEAD)  # fmt: skip
     for column in ("trial", "dt [s]", metric, "cost [s/s]"):

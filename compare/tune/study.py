@@ -311,8 +311,8 @@ def run_study(
         # The trials cut short first, under their numbers; then new ones, asked as slots
         # free up (each ask sees every result told so far).
         for frozen in cut_short:
-            asked[frozen.number] = optuna.trial.Trial(study, frozen._trial_id)
-            yield _call(tune, frozen.number, frozen.params, sol)
+            trial = asked[frozen.number] = optuna.trial.Trial(study, frozen._trial_id)
+            yield _call(tune, frozen.number, _suggested(trial, distributions), sol)
         while len(study.trials) < tune.trials:
             trial = study.ask(distributions)
             asked[trial.number] = trial
@@ -358,6 +358,21 @@ def _storage(tune: Tune, out: Path, resume: bool) -> Any:
             )
         atomic_write(spec_path, lambda tmp: tmp.write_text(json.dumps(current, indent=1)))
     return JournalStorage(JournalFileBackend(str(journal)))
+
+
+def _suggested(trial: Any, distributions: Mapping[str, Any]) -> dict[str, Any]:
+    """Every parameter of a trial cut short: those it has, and those a Ctrl-C in the
+    middle of its ask left out, sampled now (a suggestion it has returns its value)."""
+    from optuna.distributions import FloatDistribution, IntDistribution
+
+    for name, d in distributions.items():
+        if isinstance(d, FloatDistribution):
+            trial.suggest_float(name, d.low, d.high, log=d.log)
+        elif isinstance(d, IntDistribution):
+            trial.suggest_int(name, d.low, d.high, log=d.log)
+        else:
+            trial.suggest_categorical(name, d.choices)
+    return dict(trial.params)
 
 
 def _call(tune: Tune, number: int, params: Mapping[str, Any], sol: Solution) -> Call[int]:
