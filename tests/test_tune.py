@@ -154,9 +154,12 @@ def test_interrupted_study_resumes_with_no_trial_lost_or_repeated(tmp_path: Path
     code, _, stderr = invoke(*args)
     assert code == 2
     assert "holds a study already: --resume it" in stderr
-    code, _, stderr = invoke(*args[:-4], "--trials", "41", "--out", str(out), "--resume")
+    code, _, stderr = invoke(*args, "--resume", "--seed", "1")
     assert code == 2
-    assert "holds a different study (differs in trials)" in stderr
+    assert "holds a different study (differs in seed)" in stderr
+    code, _, stderr = invoke(*args[:-6], "--trials", "42", *args[-4:], "--resume")
+    assert code == 0, stderr  # a larger budget: the study goes on to it
+    assert [t.number for t in _trials(out)] == list(range(42))
 
 
 def _trials(out: Path) -> list[optuna.trial.FrozenTrial]:

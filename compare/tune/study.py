@@ -278,7 +278,8 @@ def run_study(
     ------
     InputError
         With ``resume``: no study in ``out``, or one of another request (``field`` =
-        ``"resume"``, naming what differs).
+        ``"resume"``, naming what differs; a new budget is no other request: the study
+        goes on to it).
     OutputError
         Without ``resume``: ``out`` holds a study already.
     """
@@ -343,14 +344,16 @@ def _storage(tune: Tune, out: Path, resume: bool) -> Any:
             stored = json.loads(spec_path.read_text())
         except (OSError, ValueError) as exc:
             raise OutputError(f"{spec_path}: cannot read the study to resume ({exc})") from None
-        if stored != current:
-            diff = sorted(k for k in stored.keys() | current.keys()
-                          if stored.get(k) != current.get(k))  # fmt: skip
+        diff = sorted(k for k in stored.keys() | current.keys()
+                      if k != "trials" and stored.get(k) != current.get(k))  # fmt: skip
+        if diff:
             raise InputError(
                 f"{out} holds a different study (differs in {', '.join(diff)}); give the "
-                "same arguments, or choose another output directory",
+                "same arguments (--trials may grow: the study goes on to the new budget), "
+                "or choose another output directory",
                 field="resume",
             )
+        atomic_write(spec_path, lambda tmp: tmp.write_text(json.dumps(current, indent=1)))
     else:
         if spec_path.exists() or journal.exists():
             raise OutputError(
