@@ -55,6 +55,11 @@ from .render import TuneBar, print_tune
 
 #: The coarsest step over the finest the default dt range spans.
 DEFAULT_DT_DECADES = 2
+#: Seconds a tune spends on each run besides the engine's steps, one run after another (the
+#: sampler's ask, the metrics, the round trip to a worker): measured 11-12 s beyond the
+#: engines' own time for 95-122 runs of pymunk, mujoco-joint and pybullet on 2 workers,
+#: ~5 s of it the start-up.
+SECONDS_PER_RUN = 0.06
 
 
 @app.command("tune", short_help="Search an engine's settings for the cost/accuracy front.")
@@ -142,9 +147,10 @@ def tune_command(
         runs = trials + scan_size(study)
         each = run_seconds(study.run("estimate", {}, study.dt_middle), study.scenario.t_end)
         n = None if scheduler is not None else workers or os.cpu_count() or 1
+        seconds = runs * each / (n or 1) + runs * SECONDS_PER_RUN
         if not no_limit:
-            check_limit(runs * each / (n or 1), workers=n)
-        typer.echo(_estimate(runs, runs * each / (n or 1), n).replace(
+            check_limit(seconds, workers=n)
+        typer.echo(_estimate(runs, seconds, n).replace(
             "engine runs", f"engine runs ({trials} trials, the rest the sensitivity scan)"
         ), err=True)  # fmt: skip
         with claim_output(out), dask_client(scheduler, workers) as client:

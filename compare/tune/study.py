@@ -246,6 +246,13 @@ def solve_reference(tune: Tune) -> Solution:
     return solve(spec.scenario, spec.t_end + tune.dt_range[1], x0=spec.x0_si, v0=spec.v0_si)
 
 
+def warm_up(job: EngineRun, spec: SuiteScenario) -> None:
+    """Run the engine for a few steps (on every Dask worker, before the first trial): its
+    import, and any compilation, is then not counted in a trial's wall time -- measured
+    without it, the first trial on each worker cost mujoco-joint 8x its step's due."""
+    job.simulate(spec.scenario, t_end=10 * job.dt)
+
+
 def evaluate(spec: SuiteScenario, sol: Solution, job: EngineRun, metric: str) -> dict[str, Any]:
     """One trial's run (on a Dask worker): the engine on the scenario, summarised against
     the exact solution; the metric, creep, wall time and steps."""
@@ -320,6 +327,7 @@ def run_study(
             yield _call(tune, trial.number, trial.params, sol)
 
     trials = {t.number: _from_frozen(t) for t in done}
+    client.run(warm_up, tune.run("warm-up", {}, tune.dt_range[1]), tune.scenario)
     threads = max(sum(client.nthreads().values()), 1)
     for number, result, error in as_finished(client, calls(), window=threads):
         outcome = result or {"status": "failed", "message": error or "no result"}
