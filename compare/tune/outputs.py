@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
 from ..files import atomic_write
 from ..settings_file import format_settings
@@ -141,7 +142,7 @@ def _save(fig: Figure, path: Path) -> None:
 def pareto_figure(tune: Tune, trials: Sequence[Trial], chosen: Chosen) -> Figure:
     """Error against cost of every successful trial, coloured by dt; the front joined;
     the default and tuned trials and the chosen one marked; the tolerance drawn."""
-    fig = Figure(layout="constrained", figsize=(7.5, 4.4))
+    fig = Figure(layout="constrained", figsize=(7.5, 5.2))
     ax = fig.add_subplot()
     ok = [t for t in trials if t.status == "ok"]
     failed = len(trials) - len(ok)
@@ -176,7 +177,8 @@ def pareto_figure(tune: Tune, trials: Sequence[Trial], chosen: Chosen) -> Figure
         + f" on {describe_scenario(tune)}",
         fontsize=10,
     )
-    ax.legend(fontsize=7, loc="best")
+    ax.xaxis.set_minor_formatter(NullFormatter())  # decades only: the minor labels collide
+    fig.legend(fontsize=7, loc="outside lower center", ncols=2)
     return fig
 
 
