@@ -2,7 +2,7 @@
 trade-off on one scenario, by Optuna, with the trials run on the Dask cluster.
 
 A `Tune` is the request (engine variant, friction mode, scenario, metric, dt range, trial
-budget, seed). `run_study` runs it in an output directory: an Optuna study of two
+budget, tolerance, seed). `run_study` runs it in an output directory: an Optuna study of two
 objectives -- the chosen error metric against the reference (`compare.metrics`) and the
 wall time per simulated second -- stored as a journal file (``study.log``), so that an
 interrupted study resumes (`run_study` with ``resume``): the trials finished are kept,
@@ -171,9 +171,9 @@ class Tune:
 
     def distributions(self) -> dict[str, Any]:
         """The Optuna distribution of each declared setting and of dt."""
-        space = {name: _distribution(s) for name, s in self.engine.settings_space.items()}
         from optuna.distributions import FloatDistribution
 
+        space = {name: _distribution(s) for name, s in self.engine.settings_space.items()}
         return {**space, DT_PARAM: FloatDistribution(*self.dt_range, log=True)}
 
     def to_json(self) -> dict[str, Any]:
