@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from compare.events import extract_events
+from engines import Engine
 from reference import Scenario, Solution, Trajectory, solve
 
 #: The issue's stick-slip case.
@@ -134,3 +135,27 @@ def run_in_fresh_process(variant: str, cwd: Path) -> subprocess.CompletedProcess
         cwd=cwd,
         check=False,
     )
+
+
+def assert_float32_settings_reach(
+    engine: Engine, changed: dict[str, float | int], *, steps: int, dt: float
+) -> None:
+    """Changed settings of a float32 port of MuJoCo (MJX, MuJoCo Warp) are what its model
+    holds -- read back into ``meta["settings"]``, each float in float32 -- and change the
+    run (``steps`` steps of `STICK_SLIP` at ``dt``, kinetic); a friction time constant of
+    3 steps is 3 dt."""
+
+    def run(profile: str, settings: dict[str, float | int] | None = None) -> Trajectory:
+        return engine.simulate(STICK_SLIP, t_end=steps * dt, dt=dt, friction="kinetic",
+                               profile=profile, settings=settings)  # fmt: skip
+
+    default, changed_run = run("default"), run("changed", changed)
+    scaled = run("scaled", {"solreffriction_timeconst_steps": 3.0})
+    point = engine.settings_space.point(changed)
+    assert changed_run.ok and changed_run.meta["settings"] == {
+        k: float(np.float32(v)) if isinstance(v, float) and k in changed else v
+        for k, v in point.items()
+    }
+    assert scaled.meta["settings"]["solreffriction_timeconst"] == float(np.float32(3.0 * dt))
+    assert not np.array_equal(changed_run.x, default.x)
+    assert not np.array_equal(scaled.x, default.x)

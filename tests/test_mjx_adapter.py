@@ -19,6 +19,7 @@ from engine_cases import (
     CONTINUOUS_STICK,
     REVERSAL,
     STICK_SLIP,
+    assert_float32_settings_reach,
     creep_xs,
     event_kinds,
     first_breakaway,
@@ -241,23 +242,9 @@ def test_changed_settings_reach_mjx() -> None:
     ``meta["settings"]``, in float32) and changes the run; a time constant in steps is
     that many dt. (The integrator and precision are static to JAX: each would compile the
     scan again, 30-60 s, so they are not run here.)"""
-    s = STICK_SLIP
-    kwargs = {"t_end": 300 * DT, "dt": DT, "friction": "kinetic"}
     changed = {
         "solreffriction_timeconst": 5e-3,
         "solimpfriction_dmin": 0.5,
         "solimpfriction_dmax": 0.6,
     }
-    default = ENGINE.simulate(s, profile="default", **kwargs)
-    run = ENGINE.simulate(s, profile="changed", settings=changed, **kwargs)
-    scaled = ENGINE.simulate(
-        s, profile="scaled", settings={"solreffriction_timeconst_steps": 3.0}, **kwargs
-    )
-    point = ENGINE.settings_space.point(changed)
-    assert run.ok and run.meta["settings"] == {
-        k: float(np.float32(v)) if isinstance(v, float) and k in changed else v
-        for k, v in point.items()
-    }
-    assert scaled.meta["settings"]["solreffriction_timeconst"] == float(np.float32(3.0 * DT))
-    assert not np.array_equal(run.x, default.x)
-    assert not np.array_equal(scaled.x, default.x)
+    assert_float32_settings_reach(ENGINE, changed, steps=300, dt=DT)

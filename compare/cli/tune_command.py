@@ -21,7 +21,16 @@ from ..cost import check_limit, run_seconds
 from ..files import InputError, claim_output
 from ..suite.suite_file import scenario_system
 from ..tune.outputs import BEST_NAME, PARETO_NAME, SUMMARY_NAME, Chosen, choose, write_outputs
-from ..tune.study import METRICS, SPEC_NAME, Trial, Tune, run_study, scan, scan_size
+from ..tune.study import (
+    METRICS,
+    SPEC_NAME,
+    Trial,
+    Tune,
+    run_study,
+    scan,
+    scan_size,
+    solve_reference,
+)
 from .commands import (
     EXIT_INTERRUPTED,
     FLAGS,
@@ -154,10 +163,11 @@ def tune_command(
             "engine runs", f"engine runs ({trials} trials, the rest the sensitivity scan)"
         ), err=True)  # fmt: skip
         with claim_output(out), dask_client(scheduler, workers) as client:
+            sol = solve_reference(study)
             with TuneBar(metric) as bar:
-                done = run_study(study, out, client, resume=resume, progress=bar.told)
+                done = run_study(study, out, client, sol, resume=resume, progress=bar.told)
             best, met = _choose(done, tol)
-            scans = scan(study, best, client)
+            scans = scan(study, best, client, sol)
             tuned = next(r for r in scans if r.name == "tuned")
             summary = write_outputs(study, done, scans, Chosen(best, met, tol, tuned.error), out)
     except InputError as exc:

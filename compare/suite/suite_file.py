@@ -261,13 +261,7 @@ class Suite:
             (``field = "settings"``) For a profile whose name the suite's, or another of
             ``profiles``, has (two points under one name).
         """
-        names = [p.name for p in (*self.settings, *profiles)]
-        twice = next((n for n in names if names.count(n) > 1), None)
-        if twice is not None:
-            raise SuiteError(
-                f"two settings files name the profile {twice!r} (rename one)", field="settings"
-            )
-        return replace(self, settings=(*self.settings, *profiles))
+        return replace(self, settings=_one_file_per_profile((*self.settings, *profiles)))
 
 
 def default_suite_path() -> Path:
@@ -343,9 +337,21 @@ def _settings_files(value: Any, folder: Path, at: _At) -> tuple[SettingsProfile,
         )
     profiles = tuple(load_settings(folder / p) for p in paths)
     try:
-        return Suite("", "", (), "", ()).with_settings(profiles).settings
+        return _one_file_per_profile(profiles)
     except SuiteError as exc:
         raise at.error(str(exc), "settings") from None
+
+
+def _one_file_per_profile(profiles: tuple[SettingsProfile, ...]) -> tuple[SettingsProfile, ...]:
+    """``profiles``, refused (`SuiteError`, ``field = "settings"``) where two share a name:
+    two points under one name."""
+    names = [p.name for p in profiles]
+    twice = next((n for n in names if names.count(n) > 1), None)
+    if twice is not None:
+        raise SuiteError(
+            f"two settings files name the profile {twice!r} (rename one)", field="settings"
+        )
+    return profiles
 
 
 def scenario_suite(name: str, fields: Mapping[str, Any], *, spell: Callable[[str], str]) -> Suite:

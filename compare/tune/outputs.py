@@ -89,7 +89,8 @@ def write_outputs(
     out: Path,
 ) -> dict[str, Any]:
     """Write every file of the module docstring into ``out``; the summary's contents."""
-    on_front = {t.number for t in front(trials)}
+    line = front(trials)
+    on_front = {t.number for t in line}
     table = pd.DataFrame([{**t.row(), "on_front": t.number in on_front} for t in trials])
     atomic_write(out / TRIALS_NAME, lambda tmp: table.to_parquet(tmp, index=False))
     scan_table = pd.DataFrame([asdict(r) | {"value": str(r.value)} for r in scans])
@@ -120,7 +121,7 @@ def write_outputs(
         "best": best.row(),
         "tuned_error_at_best_dt": chosen.tuned_error,
         "best_beats_tuned": chosen.beats_tuned,
-        "front": [t.row() for t in front(trials)],
+        "front": [t.row() for t in line],
     }
     atomic_write(
         out / SUMMARY_NAME,

@@ -271,12 +271,14 @@ def run_study(
     tune: Tune,
     out: Path,
     client: Any,
+    sol: Solution,
     *,
     resume: bool = False,
     progress: Callable[[Trial, int, int], None] | None = None,
 ) -> list[Trial]:
     """Run (or resume) the study of ``tune`` in ``out`` on the Dask ``client`` (one trial
-    in flight per worker thread); every trial, by number.
+    in flight per worker thread), against the exact solution ``sol`` (`solve_reference`);
+    every trial, by number.
 
     ``progress(trial, done, budget)`` is called as each trial is told to the study.
     ``out/trials.parquet`` is not written here (`compare.tune.outputs`).
@@ -309,7 +311,6 @@ def run_study(
             study.enqueue_trial({**engine.profile_settings(profile), DT_PARAM: dt},
                                 user_attrs={"profile": profile})  # fmt: skip
     distributions = tune.distributions()
-    sol = solve_reference(tune)
     done = [t for t in study.trials if t.state.is_finished()]
     cut_short = [t for t in study.trials if t.state == TrialState.RUNNING]
 
@@ -486,12 +487,12 @@ def scan_size(tune: Tune) -> int:
     return sum(sizes) + SCAN_POINTS + 1 + 1
 
 
-def scan(tune: Tune, best: Trial, client: Any) -> list[ScanRun]:
-    """The sensitivity scan around ``best``, on the Dask ``client``: each declared
+def scan(tune: Tune, best: Trial, client: Any, sol: Solution) -> list[ScanRun]:
+    """The sensitivity scan around ``best``, on the Dask ``client`` against the exact
+    solution ``sol`` (`solve_reference`): each declared
     setting, and dt, over its `scan_values` with the others at the best trial's; and the
     tuned profile at the best trial's dt (is the best at most the tuned profile's error at
     the same step?)."""
-    sol = solve_reference(tune)
     space = tune.engine.settings_space
     jobs: list[tuple[str, SettingValue, EngineRun]] = []
     for name in (*space, DT_PARAM):
