@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure as MplFigure
 from matplotlib.lines import Line2D
 from PIL import Image
@@ -381,8 +382,8 @@ def cost_accuracy_figure(table: pd.DataFrame, tolerance: float, title: str) -> F
 
     ``table`` is a `compare.suite.decision.Ranking` table (median error and median cost
     over the same runs for every row). Colour: engine variant; marker: friction mode;
-    filled: tuned, hollow: default profile. The front joins the points no other point
-    beats in both error and cost, each labelled with its dt.
+    filled: tuned, hollow: default profile, light: a settings file's. The front joins the
+    points no other point beats in both error and cost, each labelled with its dt.
     """
     data = table.dropna(subset=["median_error", "median_cost"])
     if data.empty:
@@ -392,14 +393,14 @@ def cost_accuracy_figure(table: pd.DataFrame, tolerance: float, title: str) -> F
     variants = list(dict.fromkeys(data["variant"]))
     for _, r in data.iterrows():
         color = f"C{variants.index(r['variant']) % 10}"
-        tuned = r["profile"] == "tuned"
+        fill = {"tuned": color, "default": "none"}.get(r["profile"], to_rgba(color, 0.3))
         ax.scatter(
             max(r["median_error"], 1e-16),
             r["median_cost"],
             s=38,
             marker=MODE_MARKERS.get(r["friction"], "D"),
             edgecolors=color,
-            facecolors=color if tuned else "none",
+            facecolors=fill,
             linewidths=1.2,
             zorder=3,
         )
@@ -446,5 +447,10 @@ def cost_accuracy_figure(table: pd.DataFrame, tolerance: float, title: str) -> F
         Line2D([], [], color="0.3", label="Pareto front"),
         Line2D([], [], color="tab:red", ls=":", label=f"tolerance {tolerance:g}"),
     ]
+    if not set(data["profile"]) <= {"tuned", "default"}:
+        light = to_rgba("0.3", 0.3)
+        mine = Line2D([], [], ls="", marker="o", color="0.3", markerfacecolor=light,
+                      label="your settings (light)")  # fmt: skip
+        handles.insert(-2, mine)
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _render(fig, title, "One marker per configuration and dt, over the same runs.")
