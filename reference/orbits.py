@@ -37,7 +37,7 @@ from .scenario import Scenario
 from .solver import initial_phase
 from .trajectory import STICK
 
-__all__ = ["Orbit", "find_orbit"]
+__all__ = ["Orbit", "continue_orbit", "find_orbit"]
 
 #: Event kinds per orbit, in the order of the kernel's counters.
 EVENT_KINDS = ("slip", "stick", "reversal")
@@ -173,3 +173,48 @@ def find_orbit(
         if found == _shooting_kernel.FOUND:
             return Orbit.from_kernel(scenario, t0, out)
     return None
+
+
+def continue_orbit(orbit: Orbit, scenario: Scenario, *, tol: float = 1e-10) -> Orbit | None:
+    """The periodic orbit of ``scenario`` that Newton's method finds from ``orbit``, an
+    orbit of a neighbouring system: natural-parameter continuation.
+
+    The candidate is ``orbit``'s dimensionless section state (xi, xi', or the stick's
+    offset where it sticks there) at the same phase of the surface period, and Newton
+    shoots for ``orbit``'s period multiple only (`find_orbit`). Close enough in (Omega,
+    alpha, eta), the orbit moves little and Newton converges to it; where the orbit ends
+    (an event appears or vanishes on it, e.g. a reversal whose margin |f| - eta reaches
+    zero) none is found.
+
+    Parameters
+    ----------
+    orbit : Orbit
+        An orbit of another scenario (`find_orbit`, `LongTerm.orbit`).
+    scenario : Scenario
+    tol : float
+        As `find_orbit`'s: the orbit must repeat to ``tol (1 + alpha)`` when re-solved.
+
+    Returns
+    -------
+    Orbit or None
+
+    Examples
+    --------
+    The stick-slip cycle of alpha = 3, Omega = 0.5, eta = 2/3, continued to alpha = 3.1:
+
+    >>> near = find_orbit(Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3))
+    >>> s = Scenario.from_dimensionless(alpha=3.1, Omega=0.5, eta=2 / 3)
+    >>> continue_orbit(near, s).regime
+    'stick-slip'
+    """
+    old = orbit.scenario
+    phase = math.fmod(orbit.t0 / old.period_b, 1.0)
+    v0 = None if orbit.stuck else orbit.v * scenario.x_s * scenario.omega_n
+    return find_orbit(
+        scenario,
+        x0=orbit.xi * scenario.x_s,
+        v0=v0,
+        t0=phase * scenario.period_b,
+        multiple=orbit.period_multiple,
+        tol=tol,
+    )

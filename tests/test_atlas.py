@@ -230,6 +230,7 @@ def _rows(*specs: tuple[int, int, int, str, str]) -> pd.DataFrame:
                 "period_multiple": 1,
                 "reversals_per_period": 2.0,
                 "settled_after": 1,
+                "continued_slide": np.nan,
             }
             for i, j, reg, state, regime in specs
         ]

@@ -16,7 +16,7 @@ import pytest
 from reference import Scenario, solve
 from reference.cycles import SlidingCycle
 from reference.longterm import long_term
-from reference.orbits import find_orbit
+from reference.orbits import continue_orbit, find_orbit
 
 
 def _scenario(alpha: float, Omega: float, eta: float) -> Scenario:
@@ -162,6 +162,42 @@ def test_the_six_reversal_orbit_next_to_one_over_omega_three():
     np.testing.assert_allclose(
         _section(sol, 0.5 * s.period_b), [-orbit.xi, -orbit.v], atol=1e-10 * 16
     )
+
+
+def test_a_continued_orbit_is_the_one_the_motion_settles_onto_there():
+    """The 6-reversal orbit at alpha = 15 (Omega = 1/3.015, eta = 0.2) continued to
+    alpha = 14.8 is the orbit the motion from rest settles onto at 14.8 (sections to
+    1e-9 (1 + alpha): two orbits each repeating to 1e-10 (1 + alpha)), and the symmetric
+    cycle of a region-2 cell continued into region 4 (Omega = 0.9, alpha 5.6 -> 4.8) is
+    the closed-form cycle of eqs. 18-21 there, which no rest start reaches (it sticks)."""
+    s = _scenario(14.8, 1 / 3.015, 0.2)
+    orbit = continue_orbit(long_term(_scenario(15.0, 1 / 3.015, 0.2)).orbit, s)
+    settled = long_term(s).orbit
+    assert orbit is not None and settled is not None and orbit.reversals_per_period == 6.0
+    np.testing.assert_allclose([orbit.xi, orbit.v], [settled.xi, settled.v], atol=1e-9 * 15.8)
+    s = _scenario(4.8, 0.9, 0.2)
+    orbit = continue_orbit(long_term(_scenario(5.6, 0.9, 0.2)).orbit, s)
+    assert long_term(s).regime == "stick"
+    assert orbit is not None and orbit.regime == "slide" and orbit.stable
+    x0, v0 = SlidingCycle.of(s).initial_state(s, 0.0)
+    np.testing.assert_allclose(
+        [orbit.xi, orbit.v], [x0 / s.x_s, v0 / (s.x_s * s.omega_n)], atol=1e-9 * 5.8
+    )
+
+
+def test_a_continued_orbit_ends_where_its_reversal_margin_does():
+    """Down the 6-reversal wedge's column (Omega = 1/3.015, eta = 0.2) the orbit's
+    smallest reversal margin |f| - eta shrinks (0.08 at alpha/eta = 79, 0.008 at 65) and
+    the orbit ends: one step further (alpha/eta = 63.75) continuation finds none, and no
+    start slides there -- the wedge's lower edge is where the orbit stops existing, not
+    the edge of what the five starts reach."""
+    Omega, eta = 1 / 3.015, 0.2
+    orbit = long_term(_scenario(65.0 * eta, Omega, eta)).orbit
+    assert orbit is not None and orbit.reversals_per_period == 6.0 and orbit.margin < 0.01
+    below = _scenario(63.75 * eta, Omega, eta)
+    assert continue_orbit(orbit, below) is None
+    starts = [(None, None), (0.0, 0.0), (2 * below.x_s, 0.0), (-2 * below.x_s, 0.0)]
+    assert all(long_term(below, x0=x0, v0=v0).regime != "slide" for x0, v0 in starts)
 
 
 def test_a_never_sticking_motion_depends_on_eta_only_through_the_scaling():

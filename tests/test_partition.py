@@ -3,6 +3,7 @@ possible motion (or not), and the atlas's verdicts against both partitions."""
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -92,3 +93,31 @@ def test_atlas_verdicts_on_the_named_cells():
     # the reference's cycle state stays on the cycle exactly where it is certified
     on_cycle = rows[rows["state"] == "cycle"].set_index("i_omega")
     assert on_cycle.loc[2, "settled_after"] == 0 and on_cycle.loc[1, "regime"] == "stick-slip"
+
+
+def test_a_slide_no_start_reaches_is_found_by_continuation():
+    """A column of three cells at eta = 0.2, Omega = 0.9 started from rest only: at
+    alpha = 5.6 (region 2) rest slides; at 5.2 and 4.8 (region 4) it sticks, and the
+    search continues the slide's orbit into both (the closed-form cycle there, which
+    test_orbits checks): their rows say so, and the exact partition counts them as
+    sliding (exact region 4) though no start slid. With the rest start alone, the
+    bistable cells are known as such only by the search."""
+    cells = [(0, j, 0.9, alpha) for j, alpha in enumerate((4.8, 5.2, 5.6))]
+    rows = pd.DataFrame(reference_rows(0.2, cells, periods=50, states=("rest",)))
+    assert rows["regime"].tolist() == ["stick", "stick", "slide"]
+    np.testing.assert_array_equal(rows["continued_slide"], [2.0, 2.0, np.nan])
+    verdicts = cell_verdicts(rows).set_index("i_alpha")
+    assert verdicts["continued_slide"].tolist() == [True, True, False]
+    assert verdicts["exact_region"].tolist() == [4, 4, 2]
+    assert not verdicts["contradicts_paper"].any()
+
+
+def test_a_continued_slide_where_the_paper_has_none_contradicts_it():
+    """A stable sliding orbit found by the search in region 1 or 3 is a steady slide the
+    paper's partition rules out (hand-made rows: the verdict reads the column only)."""
+    rows = pd.DataFrame(reference_rows(2 / 3, [(0, 0, 0.8, 1.2)], periods=20, states=("rest",)))
+    assert rows["region"].tolist() == [1] and rows["continued_slide"].isna().all()
+    assert not cell_verdicts(rows)["contradicts_paper"].iloc[0]
+    found = cell_verdicts(rows.assign(continued_slide=2.0)).iloc[0]
+    assert found["contradicts_paper"] and found["sliding_possible"]
+    assert found["exact_region"] == 4  # sticking (eq. 9) and sliding both possible

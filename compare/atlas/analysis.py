@@ -9,9 +9,11 @@ Beside it stands the exact partition (`reference.partition`): steady sticking is
 possible below f0 (eq. 9, exact), and sliding where the symmetric cycle is a possible
 motion (eqs. 20-21 *and* no zero of the relative velocity inside a half period,
 certified) or where a start settled onto another sliding orbit (found by shooting or by
-its sections repeating: the 6-reversal slides next to odd 1/Omega). A cell *contradicts
-the paper* when a settled regime is one its region rules out, or when the region promises
-sliding (2 or 4) and no sliding orbit is possible; it *contradicts the exact partition*
+its sections repeating: the 6-reversal slides next to odd 1/Omega), or where a stable
+sliding orbit of a neighbouring cell continues into it (`continued_slides`). A cell
+*contradicts the paper* when a settled regime is one its region rules out, when the region
+promises sliding (2 or 4) and no sliding orbit is possible, or when a stable sliding orbit
+no start reached lies in a region without sliding (1 or 3); it *contradicts the exact partition*
 when a start sticks for good above f0, or when the exact solver started on the closed-form
 cycle does not stay on it where it was certified a possible motion (or stays where it was
 certified not to be) -- a self-consistency check that must find nothing.
@@ -61,13 +63,16 @@ def cell_verdicts(rows: pd.DataFrame) -> pd.DataFrame:
     regimes in the order of `SETTLED`, joined by ``+``; empty when none settled), ``states``,
     ``settled`` (states that settled), ``failed``, ``bistable`` (both steady sticking
     and steady sliding reached), ``multi_reversal_slide`` (a state settled into a period-1
-    slide of more than 2 reversals a period, `sliding_families`), and ``verdict``:
+    slide of more than 2 reversals a period, `sliding_families`), ``continued_slide`` (the
+    reference's search found a stable sliding orbit no start settled into:
+    `compare.atlas.cells.continued_slides`), and ``verdict``:
     ``"contradicts"`` when a settled regime is one the region rules out (`FORBIDDEN`),
     ``"undecided"`` when no state settled, else ``"agrees"``. The exact partition beside
     it (module docstring): ``sticking_possible`` (eq. 9), ``cycle_eq21`` (eqs. 20-21
     hold), ``cycle_possible`` (and certified a possible motion), ``sliding_possible``
-    (that, or a start settled into a slide), ``exact_region`` (1-4 as Fig. 4's, from
-    these), ``contradicts_paper`` and ``contradicts_exact``.
+    (that, or a start settled into a slide, or the search found a stable one),
+    ``exact_region`` (1-4 as Fig. 4's, from these), ``contradicts_paper`` and
+    ``contradicts_exact``.
     """
     if rows.empty:
         raise ValueError("rows must hold at least one atlas row, got an empty table")
@@ -78,6 +83,7 @@ def cell_verdicts(rows: pd.DataFrame) -> pd.DataFrame:
         & rows["period_multiple"].eq(1)
         & rows["reversals_per_period"].gt(2.0),
         _failed=regime.eq("failed"),
+        _continued=rows["continued_slide"].notna(),
         **{f"_{name}": regime.eq(name) for name in SETTLED},
     )
     cells = (
@@ -90,6 +96,7 @@ def cell_verdicts(rows: pd.DataFrame) -> pd.DataFrame:
             settled=("_settled", "sum"),
             failed=("_failed", "sum"),
             multi_reversal_slide=("_multi", "any"),
+            continued_slide=("_continued", "any"),
             **{f"_{name}": (f"_{name}", "any") for name in SETTLED},
         )
         .reset_index()
@@ -124,12 +131,13 @@ def _exact_partition(cells: pd.DataFrame, rows: pd.DataFrame) -> pd.DataFrame:
     cells["sticking_possible"] = cells["alpha"].to_numpy() < f0(cells["Omega"].to_numpy())
     cells["cycle_eq21"] = [checks[k].holds_eq21 for k in keys]
     cells["cycle_possible"] = [checks[k].possible for k in keys]
-    cells["sliding_possible"] = cells["cycle_possible"] | cells["_slide"]
+    cells["sliding_possible"] = cells["cycle_possible"] | cells["_slide"] | cells["continued_slide"]
     cells["exact_region"] = exact_region(
         cells["sticking_possible"].to_numpy(), cells["sliding_possible"].to_numpy()
     )
     promised = cells["region"].isin([2, 4]) & ~cells["sliding_possible"]
-    cells["contradicts_paper"] = (cells["verdict"] == "contradicts") | promised
+    unforeseen = cells["region"].isin([1, 3]) & cells["continued_slide"]
+    cells["contradicts_paper"] = (cells["verdict"] == "contradicts") | promised | unforeseen
     # the self-consistency of the exact partition with the exact solver's rows
     on_cycle = rows[(rows["state"] == "cycle") & (rows["source"] == REFERENCE)]
     stayed = on_cycle.assign(
@@ -236,6 +244,7 @@ def summarize_atlas(rows: pd.DataFrame) -> dict[str, Any]:
             "verdicts": counts(one["verdict"]),
             "exact_regions": counts(one["exact_region"]),
             "cycle_not_a_motion": int((one["cycle_eq21"] & ~one["cycle_possible"]).sum()),
+            "continued_slide_cells": int(one["continued_slide"].sum()),
             "contradicts_paper": int(one["contradicts_paper"].sum()),
             "contradicts_paper_no_sliding": int(
                 (one["region"].isin([2, 4]) & ~one["sliding_possible"]).sum()

@@ -13,6 +13,10 @@ continuing from the engine's own state: every period for the first `FIRST_LOOKS`
 (`engine_state`); one that never settles runs the whole horizon. Every row says how many
 periods its state ran (``periods_run``).
 
+The reference's rows also carry a search for sliding orbits that no start reached: the
+sliding orbits of a cell's neighbours along its Omega column, continued into it by
+shooting (`continued_slides`).
+
 What the rows say against the paper's regions is `compare.atlas.analysis`; the sweep that
 runs them on Dask and stores them is `compare.atlas.sweep`.
 """
@@ -22,7 +26,7 @@ from __future__ import annotations
 import math
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -33,6 +37,7 @@ from reference import REFERENCE, STICK, Scenario, Trajectory
 from reference.cycles import SlidingCycle
 from reference.longterm import LongTerm, classify_sections, long_term
 from reference.maps import region
+from reference.orbits import Orbit, continue_orbit
 
 from ..engine_runs import EngineRun
 from ..events import segment
@@ -49,6 +54,7 @@ __all__ = [
     "SETTLED",
     "Axis",
     "cell_states",
+    "continued_slides",
     "engine_long_term",
     "engine_rows",
     "engine_sections",
@@ -128,6 +134,7 @@ ROW_COLUMNS: dict[str, type] = {
     "periods_run": int,
     "error": str,
     "wall_time": float,
+    "continued_slide": float,
 }
 
 
@@ -273,12 +280,13 @@ def result_columns(
 ) -> dict[str, Any]:
     """The result columns of a row: ``lt``'s, or regime ``"failed"`` with ``error``;
     ``periods_run`` surface periods followed (for a failed state, those run before it
-    failed; 0 where nothing ran)."""
+    failed; 0 where nothing ran); ``continued_slide`` NaN (`reference_rows` sets the
+    reference's)."""
     if lt is None:
         return {"regime": "failed", "period_multiple": 0, "settled_after": -1,
                 "stick_fraction": math.nan, "reversals_per_period": math.nan,
                 "settled_by": "", "periods_run": periods_run, "error": error,
-                "wall_time": wall}  # fmt: skip
+                "wall_time": wall, "continued_slide": math.nan}  # fmt: skip
     return {
         "regime": lt.regime,
         "period_multiple": lt.period_multiple,
@@ -289,6 +297,7 @@ def result_columns(
         "periods_run": periods_run,
         "error": "",
         "wall_time": wall,
+        "continued_slide": math.nan,
     }
 
 
@@ -303,7 +312,7 @@ REFERENCE_CONFIG: dict[str, Any] = {
 
 def reference_rows(
     eta: float,
-    cells: list[tuple[int, int, float, float]],
+    cells: Iterable[tuple[int, int, float, float]],
     *,
     periods: int,
     states: tuple[str, ...] = tuple(INITIAL_STATES),
@@ -312,7 +321,8 @@ def reference_rows(
     """The exact solver's rows for ``cells`` = [(i_omega, i_alpha, Omega, alpha), ...].
 
     A state that raises becomes a row with regime ``"failed"`` and the error; the others
-    go on.
+    go on. Each row also says whether the search of `continued_slides` found a stable
+    sliding orbit in its cell that no start settled into (``continued_slide``).
 
     Examples
     --------
@@ -320,18 +330,88 @@ def reference_rows(
     >>> rows[0]["regime"], rows[0]["region"]
     ('stick', 1)
     """
+    cells = list(cells)
+    rows: list[dict[str, Any]] = []
+    slides: dict[tuple[int, int], list[Orbit]] = {}
+    for cell in cells:
+        cell_rows, slides[cell[:2]] = _reference_cell(eta, cell, periods, states, max_multiple)
+        rows += cell_rows
+    continued = continued_slides(eta, cells, slides)
+    for row in rows:
+        row["continued_slide"] = continued.get((row["i_omega"], row["i_alpha"]), math.nan)
+    return rows
+
+
+def _reference_cell(
+    eta: float,
+    cell: tuple[int, int, float, float],
+    periods: int,
+    states: tuple[str, ...],
+    max_multiple: int,
+) -> tuple[list[dict[str, Any]], list[Orbit]]:
+    """The exact solver's rows for one cell, and the sliding orbits its states settled
+    onto (one per distinct period multiple and reversal count)."""
+    slides: dict[tuple[int, float], Orbit] = {}
 
     def classify(scenario: Scenario) -> Classifier:
         def of_state(x0: float | None, v0: float | None) -> tuple[LongTerm | None, str, int]:
             lt = long_term(scenario, x0=x0, v0=v0, max_periods=periods, max_multiple=max_multiple)
+            if lt.regime == "slide" and lt.orbit is not None:
+                slides.setdefault((lt.period_multiple, lt.reversals_per_period), lt.orbit)
             return lt, "", len(lt.sections) - 1
 
         return of_state
 
-    rows: list[dict[str, Any]] = []
+    rows = _state_rows(REFERENCE, cell, eta, states, REFERENCE_CONFIG, classify)
+    return rows, list(slides.values())
+
+
+def continued_slides(
+    eta: float,
+    cells: list[tuple[int, int, float, float]],
+    slides: dict[tuple[int, int], list[Orbit]],
+) -> dict[tuple[int, int], float]:
+    """Stable sliding orbits that no start settled into, found by continuing those of the
+    neighbouring cells (`reference.orbits.continue_orbit`).
+
+    Along each Omega column, up and then down in alpha, the sliding orbits of a cell
+    (``slides``: those its starts settled onto, or those found here) are continued into
+    the next cell (i_alpha one apart) when none of its own starts slid; a continued orbit
+    counts where it is a stable slide (every Floquet multiplier inside the unit circle):
+    a steady slide that the cell's starts missed (they settle elsewhere: the cell is
+    bistable). The search stops where the orbits end (the continuation finds none).
+
+    Returns
+    -------
+    dict
+        (i_omega, i_alpha) -> reversals per surface period of the first such orbit found,
+        for the cells that have one.
+    """
+    found: dict[tuple[int, int], float] = {}
+    columns: dict[int, list[tuple[int, int, float, float]]] = {}
     for cell in cells:
-        rows += _state_rows(REFERENCE, cell, eta, states, REFERENCE_CONFIG, classify)
-    return rows
+        columns.setdefault(cell[0], []).append(cell)
+    for column in columns.values():
+        ordered = sorted(column, key=lambda cell: cell[1])
+        for direction in (ordered, ordered[::-1]):
+            carried: list[Orbit] = []
+            last = -2
+            for i_omega, i_alpha, omega, alpha in direction:
+                if abs(i_alpha - last) != 1:
+                    carried = []
+                last = i_alpha
+                own = slides.get((i_omega, i_alpha), [])
+                if own:
+                    carried = own
+                    continue
+                scenario = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=eta)
+                continued = (continue_orbit(orbit, scenario) for orbit in carried)
+                carried = [
+                    o for o in continued if o is not None and o.regime == "slide" and o.stable
+                ]
+                if carried:
+                    found.setdefault((i_omega, i_alpha), carried[0].reversals_per_period)
+    return found
 
 
 def failed_rows(
