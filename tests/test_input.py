@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 
@@ -353,7 +354,7 @@ EXAMPLE = Path(str(resources.files("compare.suite") / "thresholds.example.toml")
 def test_thresholds_example_holds_on_a_real_suite_run(tmp_path: Path) -> None:
     """The shipped example on the default suite's accuracy case and its continuous stick,
     run by pymunk (the fastest engine) and box2d (the fastest float32 one) at every step
-    of the suite: no bound is broken, and every check but drake-continuous's selects rows."""
+    of the suite: no bound is broken, and every check that names either selects rows."""
     assert EXAMPLE.is_file()  # package data: compare/suite/*.toml
     checks = load_thresholds(EXAMPLE)
     default = load_suite(default_suite_path())
@@ -365,7 +366,22 @@ def test_thresholds_example_holds_on_a_real_suite_run(tmp_path: Path) -> None:
         rows = results
         for column, names in check.filters.items():
             rows = rows[rows[column].isin(names)]
-        assert len(rows) > 0 or check.filters["variant"] == ("drake-continuous",), check
+        assert len(rows) > 0 or not {"pymunk", "box2d"} & set(check.filters["variant"]), check
+
+
+def test_thresholds_example_bounds_simbody_on_a_real_suite_run(tmp_path: Path) -> None:
+    """The example's Simbody bound on the runs it selects (tuned, native, the accuracy
+    case at the suite's four steps, both variants: ~10 s): none broken, all 8 selected."""
+    if not REGISTRY["simbody-hc"].available():
+        pytest.skip("opensim is not installed")
+    bound = [c for c in load_thresholds(EXAMPLE) if "simbody-hc" in c.filters["variant"]]
+    default = load_suite(default_suite_path())
+    accuracy = next(s for s in default.scenarios if s.name == "native-stick-slip")
+    picked = replace(accuracy, frictions=("native",), profiles=("tuned",))
+    suite = Suite("simbody", "", (picked,), default.source)
+    results = run_suite(suite, tmp_path, engines=["simbody-hc", "simbody-ecf"]).results
+    assert len(bound) == 1 and len(results) == 8 and (results["status"] == "ok").all()
+    assert violations(bound, results) == []
 
 
 def test_thresholds_example_fits_the_default_suite_on_every_engine() -> None:

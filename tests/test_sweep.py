@@ -340,7 +340,8 @@ def test_the_wedge_next_to_1_over_omega_3_in_the_sweeps_summary(tmp_path):
     """Two columns next to 1/Omega = 3 at eta = 0.2, alpha/eta 70 and 80 (below g0/eta,
     about 128: region 3): the sweep names the family of period-1 slides with 6 reversals
     (counted here from the solver's events, independently of the atlas's classifier),
-    below g0, with its lower edge in alpha/eta; the figures are drawn against 1/Omega."""
+    below g0, with its lower edge in alpha/eta, and the exact partition's line counts the
+    four cells as contradicting the paper; the figures are drawn against 1/Omega."""
     out = tmp_path / "wedge"
     inverse = (3.01, 3.02)
     omega = f"{1 / inverse[1]!r}:{1 / inverse[0]!r}:2"
@@ -365,7 +366,10 @@ def test_the_wedge_next_to_1_over_omega_3_in_the_sweeps_summary(tmp_path):
     assert family["inverse_omega"] == pytest.approx(list(inverse), rel=1e-12)
     assert family["below_g0_inverse_omega"] == pytest.approx(list(inverse), rel=1e-12)
     assert family["lower_edge_alpha_over_eta"] == pytest.approx([70.0, 70.0], rel=1e-12)
-    assert "6 reversals next to 1/Omega = 3 in 4 cells" in " ".join(done.stdout.split())
+    said = " ".join(done.stdout.split())
+    assert "6 reversals next to 1/Omega = 3 in 4 cells" in said
+    assert "4 cells contradict the paper (0 of them region 2 or 4" in said  # region 3 slides
+    assert "0 contradict the exact partition" in said
     assert imread(out / "atlas-reference.png").ndim == 3
 
 

@@ -27,7 +27,7 @@ from rich.table import Table
 from rich.text import Text
 
 from engines import Engine
-from reference import Event
+from reference import REFERENCE, Event
 from reference.maps import REGION_NAMES, region
 
 from ..atlas.sweep import Task
@@ -227,6 +227,16 @@ def print_atlas(summary: dict[str, Any]) -> None:
         f"{source} {e['median_seconds_per_cell']:.2g} s" for source, e in summary["sources"].items()
     )
     out_console.print(f"compute per cell (median): {seconds}")
+    reference = summary["sources"].get(REFERENCE)
+    if reference is not None:
+        out_console.print(
+            f"exact partition ({REFERENCE}): the closed-form cycle is no possible motion in "
+            f"{reference['cycle_not_a_motion']} cells; {reference['contradicts_paper']} cells "
+            f"contradict the paper ({reference['contradicts_paper_no_sliding']} of them region "
+            f"2 or 4 without a sliding orbit); {reference['continued_slide_cells']} slide "
+            "stably where no start did (continued from a neighbour); "
+            f"{reference['contradicts_exact']} contradict the exact partition"
+        )
     for source, e in summary["sources"].items():
         for f in e["sliding_families"]:
             below = f["below_g0_inverse_omega"]
