@@ -103,29 +103,33 @@ def test_a_lost_scheduler_interrupts_the_suite(tmp_path):
 def test_a_worker_killed_under_a_task_gives_that_tasks_failed_rows(tmp_path):
     """kill -9 the worker process that runs an engine cell (the scheduler allows no retry):
     the task itself failed, so it is rows of regime "failed" with the KilledWorker error,
-    one per initial state of the cell; the sweep goes on and ends with status 0."""
+    one per initial state of the cell; the sweep goes on and ends with status 0. (Which
+    other task the worker held at the kill is a race: the one seen running must fail.)"""
     out = tmp_path / "atlas"
     with loopback(tmp_path, DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0") as lent:
         proc = _start(out, lent.address)
         with Client(lent.address, timeout="30s") as client:
+            client.wait_for_workers(2)
+            pids = client.run(os.getpid)  # before the look, so that the kill follows it at once
             deadline = time.monotonic() + 120
             while time.monotonic() < deadline:
                 busy = {w: [str(k) for k in keys if "-cell-" in str(k)]
                         for w, keys in client.processing().items()}  # fmt: skip
-                busy = {w: keys for w, keys in busy.items() if keys}
+                busy = {w: keys for w, keys in busy.items() if keys and w in pids}
                 if busy:
                     break
                 time.sleep(0.05)
             worker, keys = next(iter(busy.items()))
-            pid = client.run(os.getpid, workers=[worker])[worker]
-            os.kill(pid, signal.SIGKILL)
+            os.kill(pids[worker], signal.SIGKILL)
         _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stderr
     rows = load_rows(out)
     failed = rows[rows["regime"] == "failed"]
     names = {f"cell-{i:04d}-{j:04d}" for i, j in zip(failed["i_omega"], failed["i_alpha"],
                                                        strict=True)}  # fmt: skip
-    assert names and all(any(key.endswith(f"{ENGINE}-{n}") for key in keys) for n in names)
+    # the task seen on the worker failed; the worker may have been handed another between
+    # the look and the kill, whose rows fail too (its KilledWorker is as real)
+    assert any(key.endswith(f"{ENGINE}-{n}") for key in keys for n in names)
     assert set(failed["source"]) == {ENGINE}
     assert failed["error"].str.startswith("KilledWorker").all()
     assert len(failed) == 2 * len(names)  # rest and still, both exist in every cell
