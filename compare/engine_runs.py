@@ -95,6 +95,13 @@ class EngineRun:
         parts = (self.variant, self.friction, self.profile, repr(float(self.dt)))
         return "_".join(p for p in parts if p)
 
+    @property
+    def columns(self) -> dict[str, str | float]:
+        """The configuration as the columns of a result row: variant, friction, profile and
+        dt (a user's settings are the profile's, named by it)."""
+        return {"variant": self.variant, "friction": self.friction, "profile": self.profile,
+                "dt": self.dt}  # fmt: skip
+
     def validate(self, scenario: Scenario) -> None:
         """Check that the run can be made on ``scenario``: the variant is registered and
         installed, and the engine's own check (`engines.Engine.run_spec`) accepts the

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import textwrap
 from pathlib import Path
 
@@ -183,3 +184,36 @@ def test_settings_prints_a_settings_file_to_start_from(tmp_path: Path) -> None:
     code, _, err = invoke("settings", "nosuch")
     assert code == 2
     assert err.startswith("stickslip: error: ENGINE: engine must be one of [")
+
+
+def test_sweep_with_settings_runs_the_files_profile(tmp_path: Path) -> None:
+    """``sweep --settings tuned-again.toml`` (pymunk's tuned changes, and a table for an
+    engine not run): beside ``--profile tuned`` its rows are the tuned rows' regimes state
+    by state (the same engine runs), sweep.json records the file's settings, and without
+    ``--profile`` the file's profile runs alone; the table not run is a note; a resume
+    after the file changed is refused."""
+    again = format_settings({"pymunk": TUNED_SETTINGS, "box2d": {}}, {})
+    path = _file(tmp_path, "tuned-again.toml", again)
+    grid = ("sweep", "--eta", "0.85", "--omega", "0.5:1.5:2", "--alpha", "0.5:4:2",
+            "--engines", "pymunk", "--periods", "10", "--states", "rest", "--workers", "1",
+            "--settings", str(path))  # fmt: skip
+    code, _, stderr = invoke(*grid, "--profile", "tuned", "--out", str(tmp_path / "both"))
+    assert code == 0, stderr
+    assert "[box2d] is not run" in stderr
+    rows = pd.read_parquet(tmp_path / "both" / "cells")
+    columns = ["i_omega", "i_alpha", "regime", "period_multiple", "settled_after", "periods_run"]
+    tuned = rows[rows["profile"] == "tuned"][columns].reset_index(drop=True)
+    mine = rows[rows["profile"] == "tuned-again"][columns].reset_index(drop=True)
+    assert len(tuned) == 4
+    pd.testing.assert_frame_equal(mine, tuned)
+    spec = json.loads((tmp_path / "both" / "sweep.json").read_text())
+    recorded = {e["profile"]: e["settings"] for e in spec["engines"]}
+    assert recorded["tuned"] is None
+    assert dict(recorded["tuned-again"]) == pytest.approx(TUNED_SETTINGS)
+    code, _, stderr = invoke(*grid, "--out", str(tmp_path / "alone"))
+    assert code == 0, stderr
+    alone = pd.read_parquet(tmp_path / "alone" / "cells")
+    assert set(alone["profile"].dropna()) - {""} == {"tuned-again"}
+    path.write_text(format_settings({"pymunk": {}}, {}))  # the file changed: defaults
+    code, _, stderr = invoke(*grid, "--resume", "--out", str(tmp_path / "alone"))
+    assert code == 2 and "differs in engines" in stderr, stderr

@@ -27,7 +27,7 @@ import math
 import re
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -599,4 +599,4 @@ def engine_rows(
 
         return of_state
 
-    return _state_rows(run.slug, cell, eta, states, asdict(run), classify)
+    return _state_rows(run.slug, cell, eta, states, run.columns, classify)

@@ -227,7 +227,7 @@ def run_task(task: Task, sweep: Sweep) -> list[dict[str, Any]]:
 def task_failed_rows(task: Task, sweep: Sweep, error: str) -> list[dict[str, Any]]:
     """The rows of a task that failed on the cluster: its cells' `failed_rows`, one per
     initial state that exists in each cell."""
-    config = REFERENCE_CONFIG if task.engine is None else asdict(task.engine)
+    config = REFERENCE_CONFIG if task.engine is None else task.engine.columns
     return [
         row
         for cell in task.cells

@@ -44,7 +44,7 @@ from ..cost import (
     suite_seconds,
     sweep_cost,
 )
-from ..engine_runs import EngineRun, expand, installed_engines, no_repeats
+from ..engine_runs import EngineRun, SettingsProfile, expand, installed_engines, no_repeats
 from ..files import (
     InputError,
     atomic_write,
@@ -681,19 +681,31 @@ def _solve_outputs(out: Path, *, force: bool) -> tuple[Path, Path]:
 
 
 def _sweep_engines(
-    engines: str | None, friction: list[str] | None, profile: list[str], dt: list[float]
+    engines: str | None,
+    friction: list[str] | None,
+    profile: list[str] | None,
+    dt: list[float],
+    settings: Sequence[SettingsProfile],
 ) -> tuple[EngineRun, ...]:
     """Every (variant, friction, profile, dt) run the named engines support; a mode a
     variant lacks is skipped with a note. Without ``friction`` each variant runs its
-    `default_friction` (native, else the emulated switch). A value given twice is refused
-    (`no_repeats`: an `InputError` naming the flag's field)."""
+    `default_friction` (native, else the emulated switch). The profiles are those of
+    ``profile`` (default: tuned, or none beside settings files) and every settings file's,
+    on the variants it names (a note for each variant it names that is not run). A value
+    given twice is refused (`no_repeats`: an `InputError` naming the flag's field)."""
     for field, values in (("engines", _engines(engines)), ("friction", friction),
                           ("profile", profile), ("dt", dt)):  # fmt: skip
         no_repeats(values or (), field)
     names = installed_engines(_engines(engines) or [])
-    runs, skipped = expand(names, frictions=friction or "default", profiles=profile, dts=dt)
+    built_in = profile if profile is not None else ([] if settings else ["tuned"])
+    profiles = [*built_in, *(p.name for p in settings if p.name not in built_in)]
+    runs, skipped = expand(names, frictions=friction or "default", profiles=profiles, dts=dt,
+                           settings=settings)  # fmt: skip
     for name, absent in skipped:
         err_console.print(f"note: {name} has no friction mode {absent!r}; skipped")
+    for mine in settings:
+        for variant in (v for v in mine.settings if v not in names):
+            _note(f"settings {mine.source}: [{variant}] is not run (not among --engines)")
     if names and not runs:
         _fail(f"--friction: none of {friction} is a mode of {list(names)}")
     return tuple(runs)
@@ -792,6 +804,17 @@ def sweep_command(
         list[float] | None,
         typer.Option("--dt", help="Engine step [s]; repeatable (default: 1e-5 s)."),
     ] = None,
+    settings: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--settings",
+            help="Settings file (TOML, one [ENGINE] table of settings and an optional dt): "
+            "its runs are one more profile, named after the file, on the engines it names; "
+            "repeatable. With it the built-in profiles run only where --profile names them. "
+            "'stickslip settings ENGINE' lists an engine's settings; 'stickslip tune' writes "
+            "best.toml.",
+        ),
+    ] = None,
     periods: Annotated[
         int, typer.Option("--periods", help="Duration at most [surface periods].")
     ] = 50,
@@ -842,7 +865,9 @@ def sweep_command(
             eta=eta,
             omega=Axis.parse("Omega", omega, log=log_omega),
             alpha=Axis.parse("alpha", alpha, log=log_alpha),
-            engines=_sweep_engines(engines, friction, profile or ["tuned"], dt or [1e-5]),
+            engines=_sweep_engines(
+                engines, friction, profile, dt or [1e-5], [load_settings(p) for p in settings or ()]
+            ),
             periods=periods,
             states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
             early_stop=not no_early_stop,
