@@ -19,7 +19,7 @@ import importlib.metadata
 import warnings
 from collections.abc import Iterator, Mapping
 
-from .base import FRICTION_MODES, PROFILES, Capabilities, Engine, Run, RunSpec
+from .base import FRICTION_MODES, PROFILES, BatchRun, Capabilities, Engine, Run, RunSpec
 from .box2d_adapter import Box2DEngine
 from .bullet_adapter import BulletEngine
 from .dart_adapter import DartEngine
@@ -145,6 +145,7 @@ __all__ = [
     "PLUGIN_GROUP",
     "PROFILES",
     "REGISTRY",
+    "BatchRun",
     "Capabilities",
     "Engine",
     "PluginWarning",

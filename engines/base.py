@@ -5,8 +5,10 @@ does and may assume, the friction modes and profiles, the optional hooks). The b
 does the bookkeeping once (argument checks in `Engine.run_spec`, the initial state, timing,
 the provenance, turning a crash or a NaN into a failed `Trajectory`, a run advanced chunk by
 chunk: `Run`); an adapter only builds its model in `Engine._start` and steps it in
-`Stepper.advance`. `PaperLawSwitch` is the paper's friction law, the one place the
-``"switch"`` mode's decisions are made.
+`Stepper.advance`. An adapter that steps several runs at once (`Engine.start_batch`) adds
+`Engine._start_batch` and its `BatchStepper`; `BatchRun` does each run's bookkeeping as
+`Run` does. `PaperLawSwitch` is the paper's friction law, the one place the ``"switch"``
+mode's decisions are made.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import importlib.util
 import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
@@ -31,6 +33,8 @@ from .settings import SettingsSpace, SettingValue
 __all__ = [
     "FRICTION_MODES",
     "PROFILES",
+    "BatchRun",
+    "BatchStepper",
     "Capabilities",
     "Engine",
     "PaperLawSwitch",
@@ -373,6 +377,18 @@ class Engine(ABC):
         it builds the model (not timed), yields a no-argument callable that runs the
         loop (timed), and releases the model on exit. `has_bare_benchmark` says whether
         an adapter has one.
+    22. Batched runs -- override `_start_batch` (``specs, metas -> BatchStepper``) to
+        step several runs together (`start_batch`; `batched` says whether an adapter
+        can). The specs share everything but the scenario's plate amplitude and
+        frequency and the initial state (`start_batch` checks it: one dt, mode, profile,
+        settings and record_every, one block, spring, friction and load), so they share
+        the engine's model. `BatchStepper.advance` steps every run on as rule 6 does one,
+        and ``trajectory(k)`` is run k's as rule 7 says, with ``metas[k]`` (rule 9): each
+        run's samples are those of its spec run alone (`start`), bit for bit, or within a
+        tolerance the adapter's tests state and justify. `BatchRun` does each run's
+        bookkeeping as `Run` does: a NaN fails that run only, an exception of the batch's
+        build or stepping fails every run of it; a failed run may go on being stepped
+        with the others (its samples are not read again).
     """
 
     name: ClassVar[str]
@@ -597,6 +613,71 @@ class Engine(ABC):
             return run.advance(spec.t_end)
 
     @property
+    def batched(self) -> bool:
+        """True when the adapter steps several runs together (it provides `_start_batch`)."""
+        return type(self)._start_batch is not Engine._start_batch
+
+    def start_batch(
+        self,
+        states: Sequence[tuple[Scenario, float | None, float | None]],
+        *,
+        dt: float,
+        friction: str | None = None,
+        profile: str = "tuned",
+        record_every: int = 1,
+        settings: Mapping[str, Any] | None = None,
+    ) -> BatchRun:
+        """Start resumable runs of the engine, one per (scenario, x0, v0) of ``states``,
+        stepped together (rule 22 of the contract): `BatchRun.advance` steps them all on
+        to a time and returns each run's trajectory, the one `start` would give its run.
+
+        The scenarios may differ only in the plate's amplitude and frequency; the other
+        parameters are those of `start`, one for every run.
+
+        Raises
+        ------
+        NotImplementedError
+            When the adapter does not batch (`batched` is False).
+        ValueError
+            For arguments out of range, as `run_spec` (for each state), for no states, or
+            for scenarios that differ in more than the plate's amplitude and frequency.
+        """
+        if not self.batched:
+            raise NotImplementedError(f"{self.name} has no batched runs")
+        if len(states) == 0:
+            raise ValueError("states must hold at least one (scenario, x0, v0), got none")
+        specs = [
+            self.run_spec(
+                scenario,
+                t_end=None,
+                dt=dt,
+                x0=x0,
+                v0=v0,
+                friction=friction,
+                profile=profile,
+                record_every=record_every,
+                settings=settings,
+            )
+            for scenario, x0, v0 in states
+        ]
+        first = specs[0].scenario
+        for k, spec in enumerate(specs):
+            s = spec.scenario
+            if replace(s, amplitude=first.amplitude, omega_b=first.omega_b) != first:
+                raise ValueError(
+                    f"states[{k}] must differ from states[0] only in the plate's amplitude and "
+                    f"frequency (one model for the batch), got {s} against {first}"
+                )
+        return BatchRun(self, specs)
+
+    def _start_batch(
+        self, specs: Sequence[RunSpec], metas: Sequence[dict[str, Any]]
+    ) -> BatchStepper:
+        """Build the model of the runs ``specs`` (checked by `start_batch`) and return their
+        batch stepper, no step taken (rule 22); ``metas[k]`` is run k's ``meta``."""
+        raise NotImplementedError(f"{self.name} has no batched runs")
+
+    @property
     def has_bare_benchmark(self) -> bool:
         """True when the adapter can time its bare engine (it provides `_bare_loop`)."""
         return type(self)._bare_loop is not Engine._bare_loop
@@ -665,6 +746,24 @@ class Stepper(ABC):
         """Release the model (rule 12); by default there is nothing to release."""
 
 
+class BatchStepper(ABC):
+    """An adapter's engine stepping several runs together (rule 22 of the `Engine`
+    contract): the model `Engine._start_batch` built, every run stepped so far, and the
+    samples of each."""
+
+    @abstractmethod
+    def advance(self, records: int) -> None:
+        """Step every run on until ``records`` recorded intervals after the start are
+        taken (more than so far), as `Stepper.advance` does one."""
+
+    @abstractmethod
+    def trajectory(self, index: int) -> Trajectory:
+        """Every sample so far of run ``index`` (its place in the batch), with its ``meta``."""
+
+    def close(self) -> None:  # noqa: B027 -- optional: for a model held outside Python
+        """Release the model (rule 12); by default there is nothing to release."""
+
+
 class Run:
     """A resumable engine run: `Engine.start` makes it, `advance` steps it on.
 
@@ -674,7 +773,15 @@ class Run:
     (or on leaving a ``with`` block; also when the run fails).
     """
 
-    def __init__(self, engine: Engine, spec: RunSpec) -> None:
+    def __init__(
+        self,
+        engine: Engine,
+        spec: RunSpec,
+        *,
+        stepper: Callable[[dict[str, Any]], Stepper] | None = None,
+    ) -> None:
+        """``stepper`` makes the run's stepper from its ``meta`` (by default
+        ``engine._start(spec, meta)``; a `BatchRun` gives each run its place in the batch)."""
         self.engine, self.spec = engine, spec
         self.info = RunInfo(
             variant=engine.name,
@@ -692,9 +799,10 @@ class Run:
         self._failed: Trajectory | None = None
         self._wall = 0.0
         self._stepper: Stepper | None = None
+        make = stepper if stepper is not None else functools.partial(engine._start, spec)
         start = time.perf_counter()
         try:
-            self._stepper = engine._start(spec, self.meta)
+            self._stepper = make(self.meta)
         except Exception as exc:  # an engine crash is a finding, not a suite killer
             planned = spec.steps if math.isfinite(spec.t_end) else 0
             self._fail(f"{type(exc).__name__}: {exc}", planned)
@@ -758,6 +866,103 @@ class Run:
         self._failed = Trajectory.failed(self.spec.scenario, message, run=info, meta=meta)
         self.close()
         return self._failed
+
+
+class BatchRun:
+    """Resumable engine runs stepped together: `Engine.start_batch` makes it, `advance`
+    steps them all on (rule 22 of the `Engine` contract).
+
+    Each run is a `Run` whose stepping is the batch's: its bookkeeping is `Run`'s (the
+    provenance, a NaN turned into a failed `Trajectory` of that run alone), its wall time
+    its own samples' reading and an equal share of the batch's build and steps. An
+    exception of the batch's build or stepping fails every run. Close the batch (or use it
+    as a context manager) to release the engine.
+    """
+
+    def __init__(self, engine: Engine, specs: Sequence[RunSpec]) -> None:
+        self.engine, self.specs = engine, tuple(specs)
+        #: Recorded intervals the batch has taken.
+        self.records = 0
+        self._metas: list[dict[str, Any]] = []
+        self._error: Exception | None = None  # the exception of the batch's stepping
+        self._stepper: BatchStepper | None = None
+
+        def member(meta: dict[str, Any]) -> Stepper:
+            self._metas.append(meta)
+            return _BatchMember(self, len(self._metas) - 1)
+
+        self._runs = [Run(engine, spec, stepper=member) for spec in self.specs]
+        start = time.perf_counter()
+        try:
+            self._stepper = engine._start_batch(self.specs, self._metas)
+        except Exception as exc:  # an engine crash is a finding, not a suite killer
+            for run in self._runs:
+                run._fail(f"{type(exc).__name__}: {exc}", 0)
+        self._share(time.perf_counter() - start)
+
+    def advance(self, t_end: float) -> list[Trajectory]:
+        """Step every run on to ``t_end`` [s] and return each run's trajectory so far, in
+        the order of the specs, as `Run.advance` returns one (a failed run's is its failed
+        trajectory).
+
+        Raises
+        ------
+        ValueError
+            For a t_end that is not a finite time > 0.
+        RuntimeError
+            When the batch was closed before its runs failed.
+        """
+        _check_t_end(t_end)
+        records = self.specs[0].records_to(t_end)
+        running, stepper = any(run._failed is None for run in self._runs), self._stepper
+        if running and stepper is None:
+            raise RuntimeError(f"the {self.engine.name} batch is closed: start another")
+        if stepper is not None and running and self._error is None and records > self.records:
+            start = time.perf_counter()
+            try:
+                stepper.advance(records)
+                self.records = records
+            except Exception as exc:  # every run fails with it (`_BatchMember.advance`)
+                self._error = exc
+            self._share(time.perf_counter() - start)
+        return [run.advance(t_end) for run in self._runs]
+
+    def close(self) -> None:
+        """Release the engine (once; a closed batch is not advanced again)."""
+        for run in self._runs:
+            run.close()
+        stepper, self._stepper = self._stepper, None
+        if stepper is not None:
+            stepper.close()
+
+    def __enter__(self) -> BatchRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _share(self, seconds: float) -> None:
+        """Count ``seconds`` of the batch's work to its runs, in equal shares."""
+        for run in self._runs:
+            run._wall += seconds / len(self._runs)
+
+
+class _BatchMember(Stepper):
+    """One run of a `BatchRun`, as its `Run` sees it: the batch has stepped it already
+    (`BatchRun.advance`), or failed to; its samples are its own."""
+
+    def __init__(self, batch: BatchRun, index: int) -> None:
+        self.batch, self.index = batch, index
+
+    def advance(self, records: int) -> None:
+        if self.batch._error is not None:
+            raise self.batch._error
+
+    def trajectory(self) -> Trajectory:
+        stepper = self.batch._stepper
+        if stepper is None:
+            raise RuntimeError("the batch is closed")
+        return stepper.trajectory(self.index)
 
 
 @functools.cache
