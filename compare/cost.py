@@ -355,7 +355,10 @@ def sweep_cost(sweep: Sweep, tasks: Iterable[Task] | None = None) -> SweepCost:
 
     An engine task runs every initial state that exists in its cell (the sliding cycle's
     where alpha >= g0, eq. 22), ``periods`` surface periods each (`run_seconds`: an
-    upper bound where ``sweep.early_stop`` stops a state once it has settled); a
+    upper bound where ``sweep.early_stop`` stops a state once it has settled, and for the
+    states of a batched strip, `Sweep.batches`, which step faster together than alone --
+    mjx: 3.0x at 24 states, 1.35x at 8 (`compare.atlas.sweep.BATCH_CELLS`) -- though a
+    batch goes on until its last state stops); a
     reference cell costs `REFERENCE_CELL_SECONDS`, scaled by its states and by ``periods``
     over 50 where more (an upper bound: a cell that settles stops early).
     """

@@ -16,7 +16,16 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from engines import FRICTION_MODES, PROFILES, REGISTRY, Engine, Run, SettingValue, get
+from engines import (
+    FRICTION_MODES,
+    PROFILES,
+    REGISTRY,
+    BatchRun,
+    Engine,
+    Run,
+    SettingValue,
+    get,
+)
 from reference import RunInfo, Scenario, Trajectory
 
 from .files import InputError
@@ -129,6 +138,24 @@ class EngineRun:
             profile=self.profile,
             settings=self.settings_point,
         )
+
+    def start_batch(
+        self, states: Sequence[tuple[Scenario, float | None, float | None]]
+    ) -> BatchRun:
+        """Start resumable runs of the engine, one per (scenario, x0, v0) of ``states``,
+        stepped together (`engines.Engine.start_batch`; the engine must batch: `batched`)."""
+        return self.engine.start_batch(
+            states,
+            dt=self.dt,
+            friction=self.friction,
+            profile=self.profile,
+            settings=self.settings_point,
+        )
+
+    @property
+    def batched(self) -> bool:
+        """Whether the engine steps several runs together (`engines.Engine.batched`)."""
+        return self.engine.batched
 
     def simulate(
         self,

@@ -534,6 +534,9 @@ class _MjxBatchStepper(BatchStepper):
             )
             self.stuck = jnp.asarray([laws[k][1] for k in self.lanes])
             self.jkeys = jnp.asarray([self.keys[k] for k in self.lanes])
+            # the carry committed to the device, as the scan returns it: else the second
+            # chunk's inputs differ from the first's in their sharding, and it compiles again
+            self.dx, self.stuck = jax.device_put((self.dx, self.stuck), jax.devices()[0])
         self.scan = _batch_scan("switch" if specs[0].friction == "switch" else "constant")
         # per chunk: (steps, runs, 5) outputs, in the run's precision (float32 halves the
         # memory of a batch's long runs; widening them is exact), and (steps, runs) stick states

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -17,12 +19,15 @@ from compare.atlas.cells import (
     engine_rows,
     engine_sections,
     engine_state,
+    engine_strip_rows,
     initial_state,
     reference_rows,
 )
+from compare.atlas.sweep import Sweep, run_task
 from compare.engine_runs import EngineRun, expand
 from compare.files import InputError
 from compare.suite.recording import entity_root
+from engines import REGISTRY
 from reference import Scenario, solve
 from reference.cycles import SlidingCycle
 from reference.longterm import long_term
@@ -202,6 +207,49 @@ def test_engine_state_that_never_settles_runs_the_horizon():
     ref = reference_rows(0.85, [(0, 0, 2.5, 15.0)], periods=periods, states=("rest",))
     # the reference does not wait: it shoots the slide's orbit (region 2) within the horizon
     assert ref[0]["regime"] == "slide" and ref[0]["periods_run"] < periods
+
+
+#: A strip of mjx cells whose four states stop at different looks (measured: alpha 0.5
+#: sticks from rest and from stretched, stopping at periods 2 and 3; alpha 5 has not
+#: settled in the 4 periods of either start).
+MJX_STRIP = Sweep(
+    eta=0.85,
+    omega=Axis("Omega", 1.5, 2.0, 1),
+    alpha=Axis("alpha", 0.5, 5.0, 2),
+    engines=(EngineRun("mjx", "switch"),),
+    periods=4,
+    states=("rest", "stretched"),
+)
+
+
+@pytest.mark.skipif(not REGISTRY["mjx"].available(), reason="mujoco-mjx is not installed")
+def test_a_batched_strip_has_the_rows_of_its_states_run_one_at_a_time():
+    """A sweep's mjx strip (one Omega, 2 cells x 2 states) is one task run as one batch;
+    its rows are those of the cells' tasks run one state at a time, every column but the
+    wall time (the batch's trajectories are the runs', bit for bit: tests/test_mjx_batch.py),
+    each state stopping at its own look."""
+    tasks = [task for task in MJX_STRIP.tasks() if task.engine is not None]
+    assert [(task.name, task.batch) for task in tasks] == [("strip-0000-0000", True)]
+    assert MJX_STRIP.task_count() == 2
+    one_at_a_time = replace(MJX_STRIP, batch=False)
+    alone = [task for task in one_at_a_time.tasks() if task.engine is not None]
+    assert [task.name for task in alone] == ["cell-0000-0000", "cell-0000-0001"]
+    batched = pd.DataFrame(run_task(tasks[0], MJX_STRIP))
+    rows = pd.DataFrame([row for task in alone for row in run_task(task, one_at_a_time)])
+    pd.testing.assert_frame_equal(batched.drop(columns="wall_time"), rows.drop(columns="wall_time"))
+    assert batched["periods_run"].nunique() > 1  # the states stopped at different looks
+    assert np.allclose(batched["wall_time"], batched["wall_time"].iloc[0])  # shared equally
+
+
+def test_a_batch_the_engine_refuses_is_failed_rows():
+    """A batch the engine refuses (dt coarser than the natural period / 20) makes every
+    state of the strip a failed row with the engine's message."""
+    strip = [(0, 0, 1.5, 0.5), (0, 1, 1.5, 5.0)]
+    rows = engine_strip_rows(
+        EngineRun("mjx", "switch", dt=1e-3), 0.85, strip, periods=2, states=("rest",)
+    )
+    assert [(r["i_alpha"], r["regime"]) for r in rows] == [(0, "failed"), (1, "failed")]
+    assert all("dt must be in" in r["error"] for r in rows)
 
 
 def test_engine_failure_is_a_row_with_the_error():

@@ -399,6 +399,22 @@ def test_tasks_without_rows_are_stored_and_resumed(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in files.values()} == mtimes
 
 
+def test_no_batch_is_part_of_the_sweep(tmp_path):
+    """--no-batch is recorded in sweep.json (as every field: a resume must match it),
+    batching by default; an engine whose runs do not batch (pymunk) runs its cells one
+    task each either way (mjx's strips against its cells: tests/test_atlas.py)."""
+    args = ("--eta", "0.85", "--omega", "0.6:0.7:1", "--alpha", "1:1.2:2", "--states", "rest",
+            "--periods", "2", "--engines", "pymunk", "--workers", "1")  # fmt: skip
+    for flag, batch in (("--no-batch", False), ("", True)):
+        out = tmp_path / str(batch)
+        done = subprocess.run(_cli(*args, *([flag] if flag else []), "--out", str(out)),
+                              capture_output=True, text=True)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        assert json.loads((out / SPEC_NAME).read_text())["batch"] is batch
+        names = sorted(p.stem for p in (out / CELLS_DIR).glob("source=pymunk*/*.parquet"))
+        assert names == ["cell-0000-0000", "cell-0000-0001"]
+
+
 def test_no_early_stop_is_part_of_the_sweep(tmp_path):
     """--no-early-stop runs every engine state the whole horizon (the rows say how long),
     is recorded in sweep.json, and a resume without it is refused as another sweep; by

@@ -11,7 +11,10 @@ An engine state runs in chunks of surface periods (a resumable `engines.Run`, ea
 continuing from the engine's own state: every period for the first `FIRST_LOOKS`, then
 `CHUNK_PERIODS` at a time) and stops once its sections settle by that classifier
 (`engine_state`); one that never settles runs the whole horizon. Every row says how many
-periods its state ran (``periods_run``).
+periods its state ran (``periods_run``). An engine whose runs batch
+(`engines.Engine.batched`) may run the states of a strip of cells (one Omega: one surface
+period, the same looks) together (`engine_strip_rows`), each state stopping as it would
+alone.
 
 What the rows say against the paper's regions is `compare.atlas.analysis`; the sweep that
 runs them on Dask and stores them is `compare.atlas.sweep`.
@@ -49,10 +52,12 @@ __all__ = [
     "SETTLED",
     "Axis",
     "cell_states",
+    "engine_batch_states",
     "engine_long_term",
     "engine_rows",
     "engine_sections",
     "engine_state",
+    "engine_strip_rows",
     "failed_rows",
     "initial_state",
     "look_periods",
@@ -103,7 +108,9 @@ AXIS_BOUNDS: dict[str, tuple[float, float, str]] = {
     ),
 }
 #: The columns of an atlas row and their types (a task's rows are stored with them, so
-#: every file of a sweep has one schema, a task with no rows included).
+#: every file of a sweep has one schema, a task with no rows included). ``wall_time`` is
+#: the seconds of the state's run and classification; for the states of a batch
+#: (`engine_strip_rows`), the batch's wall time over its number of states.
 ROW_COLUMNS: dict[str, type] = {
     "source": str,
     "i_omega": int,
@@ -235,6 +242,27 @@ def cell_states(
 Classifier = Callable[[float | None, float | None], tuple[LongTerm | None, str, int]]
 
 
+def _cell_head(
+    source: str, cell: tuple[int, int, float, float], eta: float
+) -> tuple[Scenario, dict[str, Any]]:
+    """The scenario of ``cell`` (i_omega, i_alpha, Omega, alpha) at ``eta``, and the
+    columns its rows begin with."""
+    i_omega, i_alpha, omega, alpha = cell
+    scenario = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=eta)
+    code = int(region(alpha=alpha, Omega=omega, eta=eta))
+    head = {"source": source, "i_omega": i_omega, "i_alpha": i_alpha, "Omega": omega,
+            "alpha": alpha, "eta": eta, "region": code}  # fmt: skip
+    return scenario, head
+
+
+def _state_columns(
+    scenario: Scenario, state: str, x0v0: tuple[float | None, float | None]
+) -> dict[str, Any]:
+    """The initial-state columns of a row: its name, x0 in x_s and v0 in x_s omega."""
+    x, v = scenario.initial_state(*x0v0)
+    return {"state": state, "x0": x / scenario.x_s, "v0": v / (scenario.x_s * scenario.omega_n)}
+
+
 def _state_rows(
     source: str,
     cell: tuple[int, int, float, float],
@@ -245,26 +273,17 @@ def _state_rows(
 ) -> list[dict[str, Any]]:
     """One row per initial state of ``cell`` that exists, classified by ``classify``; a
     state that raises becomes a row with regime ``"failed"`` and the error."""
-    i_omega, i_alpha, omega, alpha = cell
-    scenario = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=eta)
+    scenario, head = _cell_head(source, cell, eta)
     of_state = classify(scenario)
-    code = int(region(alpha=alpha, Omega=omega, eta=eta))
-    head = {"source": source, "i_omega": i_omega, "i_alpha": i_alpha, "Omega": omega,
-            "alpha": alpha, "eta": eta, "region": code}  # fmt: skip
     rows = []
     for state, x0v0 in cell_states(scenario, states):
-        x, v = scenario.initial_state(*x0v0)
+        columns = head | _state_columns(scenario, state, x0v0) | config
         start = time.perf_counter()
         try:
             lt, error, ran = of_state(*x0v0)
         except Exception as exc:  # a failing state is a row, not a failed sweep
             lt, error, ran = None, f"{type(exc).__name__}: {exc}", 0
-        rows.append(
-            head
-            | {"state": state, "x0": x / scenario.x_s, "v0": v / (scenario.x_s * scenario.omega_n)}
-            | config
-            | result_columns(lt, error, time.perf_counter() - start, ran)
-        )
+        rows.append(columns | result_columns(lt, error, time.perf_counter() - start, ran))
     return rows
 
 
@@ -431,6 +450,57 @@ def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
     )  # fmt: skip
 
 
+class _StateLooks:
+    """The early stop of one engine state: when it is looked at (`looks`), and what a look
+    at its run so far decides (`see`) -- the rule of `engine_state`, written once for a
+    state run alone and for the states of a batch (`engine_batch_states`)."""
+
+    def __init__(
+        self, scenario: Scenario, *, periods: int, max_multiple: int, early_stop: bool
+    ) -> None:
+        self.scenario, self.periods, self.max_multiple = scenario, periods, max_multiple
+        #: The run lengths [surface periods] at which the state is looked at.
+        self.looks = look_periods(periods) if early_stop else [periods]
+        #: What the previous look settled on, if it did.
+        self.named: tuple[str, int] | None = None
+        #: The state's (long-term regime, engine message, periods run) once it stopped.
+        self.result: tuple[LongTerm | None, str, int] | None = None
+
+    def see(self, traj: Trajectory, ran: int) -> bool:
+        """Look at the state's run of ``ran`` surface periods (one of `looks`): whether
+        it stops here (then `result` holds what it settled on, or the engine's message)."""
+        if not traj.ok:
+            self.result = None, traj.message, ran
+            return True
+        if ran < self.periods and not _may_have_settled(
+            self.scenario, engine_sections(traj), self.max_multiple
+        ):
+            self.named = None
+            return False
+        lt = engine_long_term(traj, max_multiple=self.max_multiple)
+        settled = (lt.regime, lt.period_multiple) if lt.regime != "not settled" else None
+        if ran == self.periods or (settled is not None and settled == self.named):
+            self.result = lt, "", ran
+            return True
+        self.named = settled
+        return False
+
+    def see_or_fail(self, traj: Trajectory, ran: int) -> bool:
+        """`see`, where a look that raises stops the state with the error (as
+        `_state_rows` makes a state that raises a failed row: no periods counted)."""
+        try:
+            return self.see(traj, ran)
+        except Exception as exc:  # a failing state is a row, not a failed batch
+            self.result = None, f"{type(exc).__name__}: {exc}", 0
+            return True
+
+    @property
+    def stopped(self) -> tuple[LongTerm | None, str, int]:
+        """`result`, once the state has stopped (its last look, at ``periods``, stops it)."""
+        assert self.result is not None, "the state is still running"
+        return self.result
+
+
 def engine_state(
     run: EngineRun,
     scenario: Scenario,
@@ -457,24 +527,54 @@ def engine_state(
     Without, it runs all ``periods`` and is classified once. A look whose sections alone
     cannot have settled (`_may_have_settled`) skips the classification.
     """
-    looks = look_periods(periods) if early_stop else [periods]
-    named: tuple[str, int] | None = None  # what the previous look settled on, if it did
+    state = _StateLooks(scenario, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
     with run.start(scenario, x0=x0, v0=v0) as engine_run:
-        for ran in looks:
-            traj = engine_run.advance(ran * scenario.period_b)
-            if not traj.ok:
-                return None, traj.message, ran
-            if ran < periods and not _may_have_settled(
-                scenario, engine_sections(traj), max_multiple
-            ):
-                named = None
-                continue
-            lt = engine_long_term(traj, max_multiple=max_multiple)
-            settled = (lt.regime, lt.period_multiple) if lt.regime != "not settled" else None
-            if ran == periods or (settled is not None and settled == named):
+        for ran in state.looks:
+            if state.see(engine_run.advance(ran * scenario.period_b), ran):
                 break
-            named = settled
-    return lt, "", ran
+    return state.stopped
+
+
+def engine_batch_states(
+    run: EngineRun,
+    states: list[tuple[Scenario, float | None, float | None]],
+    *,
+    periods: int,
+    max_multiple: int = 8,
+    early_stop: bool = True,
+) -> list[tuple[LongTerm | None, str, int]]:
+    """`engine_state` of each (scenario, x0, v0) of ``states``, run together as one batch
+    of the engine (`EngineRun.start_batch`; the scenarios share their surface period, so
+    every state has the same looks).
+
+    At each look every state still running is looked at as `engine_state` looks at it,
+    and the batch goes on until every state has stopped: a state that stopped goes on
+    being stepped with the others, but what it settled on is its look's, so each state's
+    result is the one `engine_state` gives on the same trajectory.
+
+    Raises
+    ------
+    ValueError
+        When the scenarios do not share their surface period, or the engine refuses the
+        batch (`engines.Engine.start_batch`).
+    """
+    period = states[0][0].period_b
+    if any(s.period_b != period for s, _, _ in states):
+        raise ValueError(
+            "states must share their surface period (one Omega), got "
+            f"{sorted({s.period_b for s, _, _ in states})} s"
+        )
+    looked = [
+        _StateLooks(s, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
+        for s, _, _ in states
+    ]
+    with run.start_batch(states) as batch:
+        for ran in looked[0].looks:
+            trajs = batch.advance(ran * period)
+            running = [(k, state) for k, state in enumerate(looked) if state.result is None]
+            if all([state.see_or_fail(trajs[k], ran) for k, state in running]):
+                break
+    return [state.stopped for state in looked]
 
 
 def look_periods(periods: int) -> list[int]:
@@ -520,3 +620,45 @@ def engine_rows(
         return of_state
 
     return _state_rows(run.slug, cell, eta, states, asdict(run), classify)
+
+
+def engine_strip_rows(
+    run: EngineRun,
+    eta: float,
+    cells: list[tuple[int, int, float, float]],
+    *,
+    periods: int,
+    states: tuple[str, ...] = tuple(INITIAL_STATES),
+    max_multiple: int = 8,
+    early_stop: bool = True,
+) -> list[dict[str, Any]]:
+    """One engine run's rows for ``cells`` of one Omega (a strip, or part of one), every
+    state of every cell run together as one batch of the engine (`engine_batch_states`,
+    for an engine whose runs batch: `engines.Engine.batched`).
+
+    The rows are those `engine_rows` makes of each cell, given the same trajectories: each
+    state stops at its own look (``periods_run`` is its own), a failed run is a row with
+    the engine's message. ``wall_time`` is the batch's wall time shared equally by its
+    states (a state's own time is not measured: all are stepped together). A batch the
+    engine refuses, or that raises, makes every row ``"failed"`` with the error.
+    """
+    rows, batch = [], []
+    for cell in cells:
+        scenario, head = _cell_head(run.slug, cell, eta)
+        for state, x0v0 in cell_states(scenario, states):
+            rows.append(head | _state_columns(scenario, state, x0v0) | asdict(run))
+            batch.append((scenario, *x0v0))
+    if not batch:
+        return []
+    start = time.perf_counter()
+    try:
+        results = engine_batch_states(
+            run, batch, periods=periods, max_multiple=max_multiple, early_stop=early_stop
+        )
+    except Exception as exc:  # a failing batch is rows, not a failed sweep
+        results = [(None, f"{type(exc).__name__}: {exc}", 0)] * len(batch)
+    wall = (time.perf_counter() - start) / len(batch)
+    return [
+        row | result_columns(*result[:2], wall, result[2])
+        for row, result in zip(rows, results, strict=True)
+    ]

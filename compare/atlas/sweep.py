@@ -1,7 +1,9 @@
 """Run a regime atlas on Dask distributed and store it cell by cell.
 
 The work is cut into tasks: the reference in strips of cells (one Omega value, every
-alpha: a fraction of a second each), an engine configuration one cell per task (seconds).
+alpha: a fraction of a second each), an engine configuration one cell per task (seconds)
+-- or, for an engine whose runs batch (`engines.Engine.batched`, where ``Sweep.batch``),
+in strips of up to `BATCH_CELLS` cells of one Omega, every state of the strip one batch.
 Tasks run on a Dask cluster -- an embedded `distributed.LocalCluster` with one
 single-threaded worker process per core by default, or a running scheduler at an address.
 As each task finishes, the client writes its rows as one Parquet file of a hive-partitioned
@@ -52,11 +54,13 @@ from .cells import (
     ROW_COLUMNS,
     Axis,
     engine_rows,
+    engine_strip_rows,
     failed_rows,
     reference_rows,
 )
 
 __all__ = [
+    "BATCH_CELLS",
     "CELLS_DIR",
     "ROW_SCHEMA",
     "SPEC_NAME",
@@ -72,6 +76,14 @@ __all__ = [
 
 SPEC_NAME = "sweep.json"
 CELLS_DIR = "cells"
+#: The most cells of one Omega a batched engine task runs together (every state of each,
+#: up to 5 a cell: batches of 32-40 states). Measured (`python -m compare.bench.batch_speed`,
+#: mjx switch, 2026-12-15 on the shared 2-core machine, medians of 3): a batch of 24 states
+#: steps 3.0x the state-steps per second of its states one at a time (4.2e4 against 1.4e4),
+#: one of 8 only 1.35x. Not more: a batch goes on until its last state stops, and it holds
+#: every state's outputs (21 B a state-step: 40 states of 50 periods at Omega 0.05, ~1e6
+#: steps each, hold 0.8 GB).
+BATCH_CELLS = 8
 #: The schema of a task's file: every row column but ``source``, the partition.
 ROW_SCHEMA = pa.schema(
     [(name, {int: pa.int64(), float: pa.float64(), str: pa.string()}[kind])
@@ -84,7 +96,9 @@ class Sweep:
     """What an atlas computes: the grid, the engines, the horizon and the initial states.
 
     ``early_stop``: an engine state stops once its sections settle (`engine_state`),
-    else it runs all ``periods``.
+    else it runs all ``periods``. ``batch``: an engine whose runs batch runs the states of
+    a strip of cells together (`engine_strip_rows`; the same rows, given the same
+    trajectories), else each cell is a task of its own and each state a run.
     """
 
     eta: float
@@ -95,6 +109,7 @@ class Sweep:
     states: tuple[str, ...] = tuple(INITIAL_STATES)
     max_multiple: int = 8
     early_stop: bool = True
+    batch: bool = True
 
     def validate(self) -> None:
         """Check every field.
@@ -160,18 +175,36 @@ class Sweep:
         """The tasks, one at a time (a grid's may be millions): the reference in strips of
         one Omega value (a 200-cell strip is ~0.05 s of work, so the scheduler's ~1 ms a
         task is negligible), then the engine cells, slowest (low Omega: long surface
-        periods) first."""
+        periods) first -- one cell a task, or for a run that batches (`batches`) a strip
+        of `BATCH_CELLS` cells at most a task."""
         al = self.alpha.values()
+
+        def strip(i: int, omega: float) -> list[tuple[int, int, float, float]]:
+            return [(i, j, float(omega), float(a)) for j, a in enumerate(al)]
+
         for i, o in enumerate(self.omega.values()):
-            strip = [(i, j, float(o), float(a)) for j, a in enumerate(al)]
-            yield Task(REFERENCE, f"omega-{i:04d}", strip)
-        for i, j, o, a in self.cells():
-            for run in self.engines:
-                yield Task(run.slug, f"cell-{i:04d}-{j:04d}", [(i, j, o, a)], run)
+            yield Task(REFERENCE, f"omega-{i:04d}", strip(i, o))
+        for i, o in enumerate(self.omega.values()):
+            cells = strip(i, o)
+            for j, cell in enumerate(cells):
+                for run in self.engines:
+                    if not self.batches(run):
+                        yield Task(run.slug, f"cell-{i:04d}-{j:04d}", [cell], run)
+                    elif j % BATCH_CELLS == 0:
+                        part = cells[j : j + BATCH_CELLS]
+                        yield Task(run.slug, f"strip-{i:04d}-{j:04d}", part, run, batch=True)
+
+    def batches(self, run: EngineRun) -> bool:
+        """Whether ``run``'s tasks are strips of cells run as one batch: the sweep's
+        ``batch``, and an engine whose runs batch."""
+        return self.batch and run.batched
 
     def task_count(self) -> int:
         """How many tasks `tasks` yields."""
-        return self.omega.count * (1 + self.alpha.count * len(self.engines))
+        batched = sum(self.batches(run) for run in self.engines)
+        per_strip = self.alpha.count * (len(self.engines) - batched)
+        per_strip += batched * -(-self.alpha.count // BATCH_CELLS)
+        return self.omega.count * (1 + per_strip)
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready description (the content of ``sweep.json``)."""
@@ -189,6 +222,8 @@ class Task:
     name: str
     cells: list[tuple[int, int, float, float]] = field(hash=False)
     engine: EngineRun | None = None
+    #: The engine's states of all the cells run as one batch (`engine_strip_rows`).
+    batch: bool = False
 
     def path(self, out: Path) -> Path:
         """Where the task's rows are stored."""
@@ -209,6 +244,16 @@ def run_task(task: Task, sweep: Sweep) -> list[dict[str, Any]]:
             periods=sweep.periods,
             states=sweep.states,
             max_multiple=sweep.max_multiple,
+        )
+    if task.batch:
+        return engine_strip_rows(
+            task.engine,
+            sweep.eta,
+            task.cells,
+            periods=sweep.periods,
+            states=sweep.states,
+            max_multiple=sweep.max_multiple,
+            early_stop=sweep.early_stop,
         )
     rows: list[dict[str, Any]] = []
     for cell in task.cells:

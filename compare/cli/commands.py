@@ -31,7 +31,14 @@ from reference.scenario import WIPER
 
 from ..atlas.cells import CHUNK_PERIODS, FIRST_LOOKS, INITIAL_STATES, Axis
 from ..atlas.outputs import write_outputs
-from ..atlas.sweep import CELLS_DIR, SPEC_NAME, Sweep, check_resumable, run_sweep
+from ..atlas.sweep import (
+    BATCH_CELLS,
+    CELLS_DIR,
+    SPEC_NAME,
+    Sweep,
+    check_resumable,
+    run_sweep,
+)
 from ..cluster import ClusterInterrupted, check_workers
 from ..cost import (
     LIMIT_SECONDS,
@@ -735,7 +742,11 @@ def _note_sweep_cost(
         time = f"{describe(cost.seconds)}, shared by the scheduler's workers"
     else:
         time = describe(cost.seconds / n, workers=n)
-    bound = ", at most: engine states stop once settled" if sweep.early_stop and cost.runs else ""
+    why = [
+        *(["engine states stop once settled"] if sweep.early_stop else []),
+        *(["batched states step faster"] if any(map(sweep.batches, sweep.engines)) else []),
+    ]
+    bound = f", at most: {' and '.join(why)}" if why and cost.runs else ""
     typer.echo(f"note: {cost.runs} engine runs, {time} (with the exact reference of "
                f"{cost.cells} cells){bound}", err=True)  # fmt: skip
 
@@ -821,6 +832,15 @@ def sweep_command(
             f"{FIRST_LOOKS}, then every {CHUNK_PERIODS}).",
         ),
     ] = False,
+    no_batch: Annotated[
+        bool,
+        typer.Option(
+            "--no-batch",
+            help="Run every engine state on its own (default: an engine whose runs batch, "
+            f"mjx, runs the states of up to {BATCH_CELLS} cells of one Omega together, each "
+            "stopping as it would alone). BATCH_HELP",
+        ),
+    ] = False,
     scaled_axes: Annotated[
         bool,
         typer.Option(
@@ -846,6 +866,7 @@ def sweep_command(
             periods=periods,
             states=tuple(INITIAL_STATES) if states is None else tuple(_engines(states) or ()),
             early_stop=not no_early_stop,
+            batch=not no_batch,
         )
         sweep.validate()
         check_workers(workers)
