@@ -455,15 +455,19 @@ class _MjxStepper(Stepper):
     """
 
     def __init__(self, spec: RunSpec, meta: dict[str, Any]) -> None:
+        import jax
         import jax.numpy as jnp
 
         self.spec, self.meta = spec, meta
         self.model = _Model(spec)
-        self.dx = self.model.data(spec, meta)
+        data = self.model.data(spec, meta)
         bounds, stuck, self.key = _law(spec)
         with _precision(self.model.precision):
             self.bounds = jnp.asarray(bounds, dtype=self.model.dtype)
-            self.stuck, self.jkey = jnp.asarray(stuck), jnp.asarray(self.key)
+            self.jkey = jnp.asarray(self.key)
+            # the carry committed to the device, as the scan returns it: else the second
+            # chunk's arguments differ in placement and the scan compiles again (4-5 s)
+            self.dx, self.stuck = jax.device_put((data, jnp.asarray(stuck)), jax.devices()[0])
         self.outs: list[np.ndarray] = []  # per chunk: the 5 outputs of each step taken
         self.flags: list[np.ndarray] = []  # per chunk: the stick state after each step
         self.steps = 0  # steps of the samples asked for (those taken may run ahead)
