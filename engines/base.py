@@ -900,10 +900,11 @@ class BatchRun:
                 run._fail(f"{type(exc).__name__}: {exc}", 0)
         self._share(time.perf_counter() - start)
 
-    def advance(self, t_end: float) -> list[Trajectory]:
-        """Step every run on to ``t_end`` [s] and return each run's trajectory so far, in
-        the order of the specs, as `Run.advance` returns one (a failed run's is its failed
-        trajectory).
+    def advance(self, t_end: float, *, read: Sequence[int] | None = None) -> list[Trajectory]:
+        """Step every run on to ``t_end`` [s] and return the trajectory so far of each run
+        of ``read`` (their places in the batch; default every run, in the order of the
+        specs), as `Run.advance` returns one (a failed run's is its failed trajectory).
+        A run not read is stepped all the same; reading it later gives its whole run.
 
         Raises
         ------
@@ -925,7 +926,8 @@ class BatchRun:
             except Exception as exc:  # every run fails with it (`_BatchMember.advance`)
                 self._error = exc
             self._share(time.perf_counter() - start)
-        return [run.advance(t_end) for run in self._runs]
+        chosen = range(len(self._runs)) if read is None else read
+        return [self._runs[k].advance(t_end) for k in chosen]
 
     def close(self) -> None:
         """Release the engine (once; a closed batch is not advanced again)."""

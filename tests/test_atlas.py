@@ -229,7 +229,8 @@ def test_a_batched_strip_has_the_rows_of_its_states_run_one_at_a_time():
     wall time (the batch's trajectories are the runs', bit for bit: tests/test_mjx_batch.py),
     each state stopping at its own look."""
     tasks = [task for task in MJX_STRIP.tasks() if task.engine is not None]
-    assert [(task.name, task.batch) for task in tasks] == [("strip-0000-0000", True)]
+    assert [task.name for task in tasks] == ["strip-0000-0000"]
+    assert MJX_STRIP.batches(tasks[0].engine)
     assert MJX_STRIP.task_count() == 2
     one_at_a_time = replace(MJX_STRIP, batch=False)
     alone = [task for task in one_at_a_time.tasks() if task.engine is not None]

@@ -650,9 +650,10 @@ def engine_batch_states(
     ]
     with run.start_batch(states) as batch:
         for ran in looked[0].looks:
-            trajs = batch.advance(ran * period)
-            running = [(k, state) for k, state in enumerate(looked) if state.result is None]
-            if all([state.see_or_fail(trajs[k], ran) for k, state in running]):
+            running = [k for k, state in enumerate(looked) if state.result is None]
+            trajs = batch.advance(ran * period, read=running)  # a stopped state is not read
+            seen = zip(running, trajs, strict=True)
+            if all([looked[k].see_or_fail(traj, ran) for k, traj in seen]):
                 break
     return [state.stopped for state in looked]
 

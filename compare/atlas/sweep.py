@@ -192,7 +192,7 @@ class Sweep:
                         yield Task(run.slug, f"cell-{i:04d}-{j:04d}", [cell], run)
                     elif j % BATCH_CELLS == 0:
                         part = cells[j : j + BATCH_CELLS]
-                        yield Task(run.slug, f"strip-{i:04d}-{j:04d}", part, run, batch=True)
+                        yield Task(run.slug, f"strip-{i:04d}-{j:04d}", part, run)
 
     def batches(self, run: EngineRun) -> bool:
         """Whether ``run``'s tasks are strips of cells run as one batch: the sweep's
@@ -222,8 +222,6 @@ class Task:
     name: str
     cells: list[tuple[int, int, float, float]] = field(hash=False)
     engine: EngineRun | None = None
-    #: The engine's states of all the cells run as one batch (`engine_strip_rows`).
-    batch: bool = False
 
     def path(self, out: Path) -> Path:
         """Where the task's rows are stored."""
@@ -245,7 +243,7 @@ def run_task(task: Task, sweep: Sweep) -> list[dict[str, Any]]:
             states=sweep.states,
             max_multiple=sweep.max_multiple,
         )
-    if task.batch:
+    if sweep.batches(task.engine):
         return engine_strip_rows(
             task.engine,
             sweep.eta,

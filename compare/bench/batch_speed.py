@@ -24,6 +24,9 @@ from ..atlas.cells import INITIAL_STATES, initial_state
 
 __all__ = ["BatchTiming", "run"]
 
+#: A batch's states: (scenario, x0, v0) each.
+States = list[tuple[Scenario, float | None, float | None]]
+
 #: Median of this many timings of each number (the machine is shared).
 REPEATS = 3
 
@@ -38,13 +41,11 @@ class BatchTiming:
     alone: float
 
 
-def strip_states(
-    count: int, *, omega: float = 0.3, eta: float = 0.85
-) -> list[tuple[Scenario, float | None, float | None]]:
+def strip_states(count: int, *, omega: float = 0.3, eta: float = 0.85) -> States:
     """``count`` states of a strip at ``omega``: alpha spread over 0.1..20, each from one
     of the four initial states that exist in every cell, in turn."""
     everywhere = [name for name in INITIAL_STATES if name != "cycle"]
-    states: list[tuple[Scenario, float | None, float | None]] = []
+    states: States = []
     for k, alpha in enumerate(np.linspace(0.1, 20.0, count)):
         s = Scenario.from_dimensionless(alpha=float(alpha), Omega=omega, eta=eta)
         start = initial_state(s, everywhere[k % len(everywhere)])
@@ -75,13 +76,7 @@ def run(
     return timings
 
 
-def _batched(
-    engine: Engine,
-    states: list[tuple[Scenario, float | None, float | None]],
-    friction: str,
-    steps: int,
-    dt: float,
-) -> float:
+def _batched(engine: Engine, states: States, friction: str, steps: int, dt: float) -> float:
     """Seconds of ``steps`` steps of ``states`` as one batch (its build included)."""
     start = time.perf_counter()
     with engine.start_batch(states, dt=dt, friction=friction) as batch:
@@ -89,13 +84,7 @@ def _batched(
     return time.perf_counter() - start
 
 
-def _alone(
-    engine: Engine,
-    states: list[tuple[Scenario, float | None, float | None]],
-    friction: str,
-    steps: int,
-    dt: float,
-) -> float:
+def _alone(engine: Engine, states: States, friction: str, steps: int, dt: float) -> float:
     """Seconds of ``steps`` steps of each of ``states``, one run after the other."""
     start = time.perf_counter()
     for s, x0, v0 in states:
