@@ -8,20 +8,23 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare.atlas import cells
+from compare.atlas import engine_states
 from compare.atlas.analysis import cell_verdicts, confusion, engine_agreement
 from compare.atlas.cells import (
-    CHUNK_PERIODS,
-    FIRST_LOOKS,
     INITIAL_STATES,
     Axis,
-    engine_long_term,
     engine_rows,
-    engine_sections,
-    engine_state,
     engine_strip_rows,
     initial_state,
     reference_rows,
+)
+from compare.atlas.engine_states import (
+    ENGINE_TOL,
+    REACH_MARGIN,
+    REACH_WINDOW,
+    engine_long_term,
+    engine_sections,
+    engine_state,
 )
 from compare.atlas.sweep import Sweep, run_task
 from compare.engine_runs import EngineRun, expand
@@ -139,9 +142,9 @@ def test_engine_state_stops_once_settled():
     run = EngineRun("pymunk", "switch")
     s = Scenario.from_dimensionless(alpha=1.0, Omega=0.6, eta=0.85)
     x0, v0 = initial_state(s, "still")  # type: ignore[misc]
-    periods = FIRST_LOOKS + 2 * CHUNK_PERIODS
+    periods = 20
     lt, error, ran = engine_state(run, s, x0, v0, periods=periods)
-    assert lt is not None and error == "" and 2 < ran <= FIRST_LOOKS  # looked every period
+    assert lt is not None and error == "" and 2 < ran < periods
     one_shot = engine_long_term(run.simulate(s, t_end=ran * s.period_b, x0=x0, v0=v0))
     assert (lt.regime, lt.period_multiple, lt.settled_after) == (
         one_shot.regime, one_shot.period_multiple, one_shot.settled_after
@@ -189,7 +192,7 @@ def test_a_skipped_look_is_one_that_does_not_settle(omega, alpha, state):
     with EngineRun("pymunk", "switch").start(s, x0=x0, v0=v0) as run:
         for k in range(1, 13):
             traj = run.advance(k * s.period_b)
-            may = cells._may_have_settled(s, engine_sections(traj), 8)
+            may = engine_states._may_have_settled(s, engine_sections(traj), 8)
             settled = engine_long_term(traj).regime != "not settled"
             assert may or not settled, k
             looks.append(settled)
@@ -198,15 +201,59 @@ def test_a_skipped_look_is_one_that_does_not_settle(omega, alpha, state):
 
 def test_engine_state_that_never_settles_runs_the_horizon():
     """A slide from rest at Omega 2.5, alpha 15 approaches its cycle too slowly for the
-    engine's sections to settle in 17 periods (a horizon off the look grid): it runs
-    exactly 17, the row says so."""
+    engine's sections to settle in 17 periods, a horizon shorter than the out-of-reach
+    stop's window (10 periods at 8 period multiples): it runs exactly 17, the row says so."""
     run = EngineRun("pymunk", "switch")
-    periods = FIRST_LOOKS + CHUNK_PERIODS + 2
+    periods = 17
     rows = engine_rows(run, 0.85, (0, 0, 2.5, 15.0), periods=periods, states=("rest",))
     assert (rows[0]["regime"], rows[0]["periods_run"]) == ("not settled", periods)
     ref = reference_rows(0.85, [(0, 0, 2.5, 15.0)], periods=periods, states=("rest",))
     # the reference does not wait: it shoots the slide's orbit (region 2) within the horizon
     assert ref[0]["regime"] == "slide" and ref[0]["periods_run"] < periods
+
+
+@pytest.mark.parametrize("engine", ["pymunk", "mujoco-joint"])
+def test_a_state_out_of_reach_stops_as_its_horizon_would_end(engine):
+    """The same slide over 50 periods: at its first look past the window (period 18) its
+    sections are still shrinking, thousands of tolerances off, and stop "not settled"; run
+    the whole horizon, it is "not settled" too, and at period 50 its distance at every
+    period multiple is still above the margin the stop projected (measured: 85 tolerances
+    at p = 5, 1,470-2,260 at the others)."""
+    run = EngineRun(engine, "switch")
+    s = Scenario.from_dimensionless(alpha=15.0, Omega=2.5, eta=0.85)
+    x0, v0 = initial_state(s, "rest")  # type: ignore[misc]
+    early, _, ran = engine_state(run, s, x0, v0, periods=50)
+    assert early is not None and early.regime == "not settled"
+    assert ran == REACH_WINDOW + 8
+    full, _, _ = engine_state(run, s, x0, v0, periods=50, early_stop=False)
+    assert full is not None and full.regime == "not settled"
+    sec = full.sections
+    off = np.abs(sec[50] - sec[50 - np.arange(1, 9)]).sum(axis=1) / (ENGINE_TOL * (1 + s.alpha))
+    assert np.all(off > REACH_MARGIN)
+
+
+def _approach(rate: float, start: float, n: int) -> np.ndarray:
+    """Sections 0..n of a spiral onto the origin by ``rate`` a period (half a turn each)."""
+    k = np.arange(n + 1)
+    return np.column_stack(
+        [start * rate**k * np.cos(np.pi * k / 2), start * rate**k * np.sin(np.pi * k / 2)]
+    )
+
+
+def test_out_of_reach_needs_a_steady_slow_approach_far_from_repeating():
+    """`_out_of_reach` on sections whose answer is known: a spiral at 0.97 a period from
+    1,000 tolerances cannot come within 10 by period 50 even at twice that rate (0.97^64 x
+    1000 > 10); at 0.8 a period it can; sections that stopped shrinking (a regime that may
+    still change) and a run shorter than the window always run on."""
+    s = Scenario.from_dimensionless(alpha=1.0, Omega=2.0, eta=0.85)
+    tol = ENGINE_TOL * (1 + s.alpha)
+    reach = engine_states._out_of_reach
+    assert reach(s, _approach(0.97, 1000 * tol, 18), 50, 8)
+    assert not reach(s, _approach(0.8, 1000 * tol, 18), 50, 8)
+    assert not reach(s, _approach(0.97, 1000 * tol, 17), 50, 8)  # before the window
+    growing = _approach(1.01, 1000 * tol, 18)
+    assert not reach(s, growing, 50, 8)
+    assert not reach(s, _approach(0.97, 1000 * tol, 50), 50, 8)  # at the horizon: classify
 
 
 #: A strip of mjx cells whose four states stop at different looks (measured: alpha 0.5

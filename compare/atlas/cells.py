@@ -4,14 +4,14 @@ Each cell of the grid is one system (`Scenario.from_dimensionless`); each is fol
 from several initial states (`INITIAL_STATES`, all at t = 0 so that an engine can start
 from them too) and each state's long-term regime is named by the Poincare classifier of
 `reference.longterm`: the exact solver's own (`long_term`), or the same classifier on the
-sections of an engine's samples (`engine_long_term`). One state of one cell is one row,
-labelled by its ``source``: ``"reference"``, or the `EngineRun.slug` of an engine run.
+sections of an engine's samples (`compare.atlas.engine_states.engine_long_term`). One
+state of one cell is one row, labelled by its ``source``: ``"reference"``, or the
+`EngineRun.slug` of an engine run.
 
-An engine state runs in chunks of surface periods (a resumable `engines.Run`, each chunk
-continuing from the engine's own state: every period for the first `FIRST_LOOKS`, then
-`CHUNK_PERIODS` at a time) and stops once its sections settle by that classifier
-(`engine_state`); one that never settles runs the whole horizon. Every row says how many
-periods its state ran (``periods_run``). An engine whose runs batch
+An engine state runs period by period and stops once its sections settle by that
+classifier, or once they are out of reach of settling within the horizon
+(`compare.atlas.engine_states`); one that does neither runs the whole horizon. Every row
+says how many periods its state ran (``periods_run``). An engine whose runs batch
 (`engines.Engine.batched`) may run the states of a strip of cells (one Omega: one surface
 period, the same looks) together (`engine_strip_rows`), each state stopping as it would
 alone.
@@ -36,21 +36,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reference import REFERENCE, STICK, Scenario, Trajectory
+from reference import REFERENCE, Scenario
 from reference.cycles import SlidingCycle
-from reference.longterm import LongTerm, classify_sections, long_term
+from reference.longterm import LongTerm, long_term
 from reference.maps import region
 from reference.orbits import Orbit, continue_orbit
 
 from ..engine_runs import EngineRun
-from ..events import segment
 from ..files import InputError
+from .engine_states import engine_batch_states, engine_state
 
 __all__ = [
     "AXIS_BOUNDS",
-    "CHUNK_PERIODS",
-    "ENGINE_TOL",
-    "FIRST_LOOKS",
     "INITIAL_STATES",
     "LABELS",
     "ROW_COLUMNS",
@@ -58,15 +55,10 @@ __all__ = [
     "Axis",
     "cell_states",
     "continued_slides",
-    "engine_batch_states",
-    "engine_long_term",
     "engine_rows",
-    "engine_sections",
-    "engine_state",
     "engine_strip_rows",
     "failed_rows",
     "initial_state",
-    "look_periods",
     "reference_rows",
     "result_columns",
 ]
@@ -83,18 +75,6 @@ INITIAL_STATES: dict[str, str] = {
 LABELS = ("stick", "slide", "stick-slip", "not settled", "failed")
 #: The settled regimes, in the order `cell_verdicts` joins them.
 SETTLED = ("stick", "slide", "stick-slip")
-#: Section tolerances for engine runs, in units of (1 + alpha): tuned engines at
-#: dt = 1e-5 reproduce the stick-slip case to ~1e-3 x_s (tests/test_*_adapter.py), so
-#: their sections cannot repeat more tightly than that; a repeat or a geometric tail
-#: within it settles the regime's name, which is all the atlas compares.
-ENGINE_TOL = 1e-3
-#: Early stop: an engine state is looked at after each of its first `FIRST_LOOKS` surface
-#: periods, as the exact solver checks its sections every period (most states that stick
-#: settle within 2-4 periods, and a look at a short run costs little), then every
-#: `CHUNK_PERIODS` periods. A look whose sections alone cannot have settled costs only the
-#: run's rebuild (`_may_have_settled`); the rebuild grows with the run, hence the chunks.
-FIRST_LOOKS = 10
-CHUNK_PERIODS = 5
 #: Grid axes are at most this long (a 10^6-cell grid is a typo, not a study).
 MAX_AXIS = 2000
 #: The range of each axis where its numbers keep a meaning in float64 (16 digits), and why.
@@ -459,219 +439,6 @@ def failed_rows(
 
     rows = _state_rows(source, cell, eta, states, config, classify)
     return [row | {"wall_time": math.nan} for row in rows]
-
-
-def engine_sections(traj: Trajectory) -> NDArray[np.float64]:
-    """The Poincare sections of an engine run: its dimensionless (x / x_s, x' / (x_s
-    omega)) at t = k T_b for every whole surface period k = 0..n it spans, interpolated
-    linearly between samples (O(dt^2) for x).
-
-    Raises
-    ------
-    ValueError
-        When the run spans less than one surface period.
-    """
-    s = traj.scenario
-    period = s.period_b
-    n = int(np.floor(traj.t[-1] / period + 1e-9))
-    if n < 1:
-        raise ValueError(f"traj must span at least one surface period, got {traj.t[-1]:.3g} s")
-    times = period * np.arange(n + 1)
-    return np.column_stack(
-        [np.interp(times, traj.t, traj.x) / s.x_s,
-         np.interp(times, traj.t, traj.v) / (s.x_s * s.omega_n)]
-    )  # fmt: skip
-
-
-def _may_have_settled(scenario: Scenario, sections: NDArray[np.float64], max_multiple: int) -> bool:
-    """Whether the sections alone could have settled: the classifier of `engine_long_term`
-    on them with no stick recorded. Its repeat and contraction tests read the sections
-    only, and the stick counts can only veto a contraction (the regime must have stopped
-    changing), so False means `engine_long_term` says "not settled" too -- and the run's
-    segmentation, the costly part of a look, is skipped."""
-    n = len(sections) - 1
-    none = np.zeros(n)
-    lt = classify_sections(
-        scenario, sections, none, none.astype(np.int64), max_multiple=max_multiple,
-        tol=ENGINE_TOL, tol_extrap=ENGINE_TOL,
-    )  # fmt: skip
-    return lt.regime != "not settled"
-
-
-def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
-    """The long-term regime of an engine run, by the reference's Poincare classifier.
-
-    Sections are the run's (x, v) at t = k T_b, interpolated linearly between samples
-    (O(dt^2) for x); stick time per period is the share of its samples that the
-    segmentation (`compare.events.segment`) calls sticking, so a period stuck throughout
-    counts exactly one period; sticks begun and reversals (a slide sample followed by one
-    of the opposite direction) are counted per period from the same segmentation.
-    Tolerances are `ENGINE_TOL`.
-    """
-    s = traj.scenario
-    period = s.period_b
-    sections = engine_sections(traj)
-    n = len(sections) - 1
-    codes = segment(traj).codes.astype(np.int64)
-    stuck = codes == STICK
-    which = np.minimum((traj.t / period + 1e-9).astype(np.int64), n)  # period of each sample
-
-    def per_period(at: NDArray[np.intp]) -> NDArray[np.int64]:
-        return np.bincount(which[at], minlength=n + 1)[:n]
-
-    samples = np.bincount(which, minlength=n + 1)[:n]
-    stick_samples = np.bincount(which, weights=stuck, minlength=n + 1)[:n]
-    stick_time = stick_samples / np.maximum(samples, 1) * (2.0 * np.pi / s.Omega)
-    stick_starts = per_period(np.flatnonzero(stuck[1:] & ~stuck[:-1]) + 1)
-    reversals = per_period(np.flatnonzero(codes[1:] * codes[:-1] == -1) + 1)  # slide to slide
-    return classify_sections(
-        s, sections, stick_time, stick_starts, reversals=reversals,
-        max_multiple=max_multiple, tol=ENGINE_TOL, tol_extrap=ENGINE_TOL,
-    )  # fmt: skip
-
-
-class _StateLooks:
-    """The early stop of one engine state: when it is looked at (`looks`), and what a look
-    at its run so far decides (`see`) -- the rule of `engine_state`, written once for a
-    state run alone and for the states of a batch (`engine_batch_states`)."""
-
-    def __init__(
-        self, scenario: Scenario, *, periods: int, max_multiple: int, early_stop: bool
-    ) -> None:
-        self.scenario, self.periods, self.max_multiple = scenario, periods, max_multiple
-        #: The run lengths [surface periods] at which the state is looked at.
-        self.looks = look_periods(periods) if early_stop else [periods]
-        #: What the previous look settled on, if it did.
-        self.named: tuple[str, int] | None = None
-        #: The state's (long-term regime, engine message, periods run) once it stopped.
-        self.result: tuple[LongTerm | None, str, int] | None = None
-
-    def see(self, traj: Trajectory, ran: int) -> bool:
-        """Look at the state's run of ``ran`` surface periods (one of `looks`): whether
-        it stops here (then `result` holds what it settled on, or the engine's message)."""
-        if not traj.ok:
-            self.result = None, traj.message, ran
-            return True
-        if ran < self.periods and not _may_have_settled(
-            self.scenario, engine_sections(traj), self.max_multiple
-        ):
-            self.named = None
-            return False
-        lt = engine_long_term(traj, max_multiple=self.max_multiple)
-        settled = (lt.regime, lt.period_multiple) if lt.regime != "not settled" else None
-        if ran == self.periods or (settled is not None and settled == self.named):
-            self.result = lt, "", ran
-            return True
-        self.named = settled
-        return False
-
-    def see_or_fail(self, traj: Trajectory, ran: int) -> bool:
-        """`see`, where a look that raises stops the state with the error (as
-        `_state_rows` makes a state that raises a failed row: no periods counted)."""
-        try:
-            return self.see(traj, ran)
-        except Exception as exc:  # a failing state is a row, not a failed batch
-            self.result = None, f"{type(exc).__name__}: {exc}", 0
-            return True
-
-    @property
-    def stopped(self) -> tuple[LongTerm | None, str, int]:
-        """`result`, once the state has stopped (its last look, at ``periods``, stops it)."""
-        assert self.result is not None, "the state is still running"
-        return self.result
-
-
-def engine_state(
-    run: EngineRun,
-    scenario: Scenario,
-    x0: float | None,
-    v0: float | None,
-    *,
-    periods: int,
-    max_multiple: int = 8,
-    early_stop: bool = True,
-) -> tuple[LongTerm | None, str, int]:
-    """The long-term regime of one engine state (`engine_long_term`), the engine's
-    message when its run failed, and the surface periods it ran.
-
-    With ``early_stop`` the run goes in chunks -- one period at a time for the first
-    `FIRST_LOOKS`, then `CHUNK_PERIODS` at a time (`look_periods`) -- of one resumable
-    `engines.Run` (each chunk continues from the engine's own state, so the samples are
-    those of one long run) and stops at the first chunk end where the whole run so far
-    has settled, and settled on the same regime and period at the look before -- the
-    regime the classifier names for a run of that many periods, as for a one-shot run of
-    that length; a state that never settles runs all ``periods``. One look is not enough:
-    sections can repeat within `ENGINE_TOL` for a period of a transient (Omega 0.948,
-    alpha 9.62, eta 0.85, ``stretched``: a stick-slip "cycle" at period 15, a stick from
-    period 16 on, in pymunk and mujoco-joint alike).
-    Without, it runs all ``periods`` and is classified once. A look whose sections alone
-    cannot have settled (`_may_have_settled`) skips the classification.
-    """
-    state = _StateLooks(scenario, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
-    with run.start(scenario, x0=x0, v0=v0) as engine_run:
-        for ran in state.looks:
-            if state.see(engine_run.advance(ran * scenario.period_b), ran):
-                break
-    return state.stopped
-
-
-def engine_batch_states(
-    run: EngineRun,
-    states: list[tuple[Scenario, float | None, float | None]],
-    *,
-    periods: int,
-    max_multiple: int = 8,
-    early_stop: bool = True,
-) -> list[tuple[LongTerm | None, str, int]]:
-    """`engine_state` of each (scenario, x0, v0) of ``states``, run together as one batch
-    of the engine (`EngineRun.start_batch`; the scenarios share their surface period, so
-    every state has the same looks).
-
-    At each look every state still running is looked at as `engine_state` looks at it,
-    and the batch goes on until every state has stopped: a state that stopped goes on
-    being stepped with the others, but what it settled on is its look's, so each state's
-    result is the one `engine_state` gives on the same trajectory.
-
-    Raises
-    ------
-    ValueError
-        When the scenarios do not share their surface period, or the engine refuses the
-        batch (`engines.Engine.start_batch`).
-    """
-    period = states[0][0].period_b
-    if any(s.period_b != period for s, _, _ in states):
-        raise ValueError(
-            "states must share their surface period (one Omega), got "
-            f"{sorted({s.period_b for s, _, _ in states})} s"
-        )
-    looked = [
-        _StateLooks(s, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
-        for s, _, _ in states
-    ]
-    with run.start_batch(states) as batch:
-        for ran in looked[0].looks:
-            running = [k for k, state in enumerate(looked) if state.result is None]
-            trajs = batch.advance(ran * period, read=running)  # a stopped state is not read
-            seen = zip(running, trajs, strict=True)
-            if all([looked[k].see_or_fail(traj, ran) for k, traj in seen]):
-                break
-    return [state.stopped for state in looked]
-
-
-def look_periods(periods: int) -> list[int]:
-    """The run lengths [surface periods] at which an early-stopping engine state is looked
-    at: 1, 2, ..., `FIRST_LOOKS`, then every `CHUNK_PERIODS`, and ``periods`` last.
-
-    >>> look_periods(27)
-    [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 15, 20, 25, 27]
-    >>> look_periods(3)
-    [1, 2, 3]
-    """
-    looks = [
-        *range(1, FIRST_LOOKS + 1),
-        *range(FIRST_LOOKS + CHUNK_PERIODS, periods, CHUNK_PERIODS),
-    ]
-    return [k for k in looks if k < periods] + [periods]
 
 
 def engine_rows(

@@ -29,7 +29,8 @@ from engines import get
 from reference import REFERENCE, Solution, solve
 from reference.scenario import WIPER
 
-from ..atlas.cells import CHUNK_PERIODS, FIRST_LOOKS, INITIAL_STATES, Axis
+from ..atlas.cells import INITIAL_STATES, Axis
+from ..atlas.engine_states import REACH_MARGIN, REACH_SPEEDUP, REACH_WINDOW
 from ..atlas.outputs import write_outputs
 from ..atlas.sweep import (
     BATCH_CELLS,
@@ -850,9 +851,12 @@ def sweep_command(
         bool,
         typer.Option(
             "--no-early-stop",
-            help="Run every engine state all --periods (default: stop once its sections "
-            "settle on the same regime at two looks in a row, looked at every period up to "
-            f"{FIRST_LOOKS}, then every {CHUNK_PERIODS}).",
+            help="Run every engine state all --periods (default: looked at every period, "
+            "a state stops once its sections settle on the same regime at two looks in a "
+            "row, or, not settled, once they are out of reach of settling within --periods: "
+            f"still shrinking at every period multiple, but {REACH_MARGIN:g} tolerances off "
+            f"at the horizon even at {REACH_SPEEDUP:g}x the rate of their last "
+            f"{REACH_WINDOW} periods).",
         ),
     ] = False,
     no_batch: Annotated[

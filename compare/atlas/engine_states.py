@@ -1,0 +1,281 @@
+"""Engine states of the atlas: one initial state run by an engine and named by the
+reference's Poincare classifier, stopping once it has settled -- or once it is out of
+reach of settling within the horizon.
+
+An engine state runs one surface period at a time (a resumable `engines.Run`, each
+period continuing from the engine's own state) and is looked at after each: it stops at
+the second look in a row whose sections have settled on the same regime and period
+(`engine_state`). A state whose sections are still far from repeating at every period
+multiple, and not closing in fast enough to repeat within the horizon even at twice
+their recent rate (`_out_of_reach`), stops "not settled" as its whole horizon would
+have ended. Otherwise it runs the whole horizon. The states of a batch
+(`engines.Engine.batched`) are looked at and stopped by the same rule
+(`engine_batch_states`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reference import STICK, Scenario, Trajectory
+from reference.longterm import LongTerm, classify_sections
+
+from ..engine_runs import EngineRun
+from ..events import segment
+
+__all__ = [
+    "ENGINE_TOL",
+    "REACH_MARGIN",
+    "REACH_SPEEDUP",
+    "REACH_WINDOW",
+    "engine_batch_states",
+    "engine_long_term",
+    "engine_sections",
+    "engine_state",
+]
+
+#: Section tolerances for engine runs, in units of (1 + alpha): tuned engines at
+#: dt = 1e-5 reproduce the stick-slip case to ~1e-3 x_s (tests/test_*_adapter.py), so
+#: their sections cannot repeat more tightly than that; a repeat or a geometric tail
+#: within it settles the regime's name, which is all the atlas compares.
+ENGINE_TOL = 1e-3
+#: The out-of-reach stop (`_out_of_reach`): a state not yet settled is projected from
+#: its last `REACH_WINDOW` periods (the rate at which its sections' distances at each
+#: period multiple shrank over them, a steady approach's multiplier; measured on pymunk
+#: and mujoco-joint slides of the 24 x 24 atlas: 0.88-0.99 a period, slower as they
+#: close in) ...
+REACH_WINDOW = 10
+#: ... at `REACH_SPEEDUP` times that rate in log (a margin for an approach that speeds
+#: up; the measured ones slow down) ...
+REACH_SPEEDUP = 2.0
+#: ... and is out of reach when even so its distance at every period multiple stays
+#: above `REACH_MARGIN` engine tolerances at the horizon: a repeat needs the distance
+#: within one, a contraction with ratio r within (1 - r) / r of one, at most 10 for any
+#: r >= 1/11 (a faster contraction projects far below the margin).
+REACH_MARGIN = 10.0
+
+
+def engine_sections(traj: Trajectory) -> NDArray[np.float64]:
+    """The Poincare sections of an engine run: its dimensionless (x / x_s, x' / (x_s
+    omega)) at t = k T_b for every whole surface period k = 0..n it spans, interpolated
+    linearly between samples (O(dt^2) for x).
+
+    Raises
+    ------
+    ValueError
+        When the run spans less than one surface period.
+    """
+    s = traj.scenario
+    period = s.period_b
+    n = int(np.floor(traj.t[-1] / period + 1e-9))
+    if n < 1:
+        raise ValueError(f"traj must span at least one surface period, got {traj.t[-1]:.3g} s")
+    times = period * np.arange(n + 1)
+    return np.column_stack(
+        [np.interp(times, traj.t, traj.x) / s.x_s,
+         np.interp(times, traj.t, traj.v) / (s.x_s * s.omega_n)]
+    )  # fmt: skip
+
+
+def _may_have_settled(scenario: Scenario, sections: NDArray[np.float64], max_multiple: int) -> bool:
+    """Whether the sections alone could have settled: the classifier of `engine_long_term`
+    on them with no stick recorded. Its repeat and contraction tests read the sections
+    only, and the stick counts can only veto a contraction (the regime must have stopped
+    changing), so False means `engine_long_term` says "not settled" too -- and the run's
+    segmentation, the costly part of a look, is skipped."""
+    n = len(sections) - 1
+    none = np.zeros(n)
+    lt = classify_sections(
+        scenario, sections, none, none.astype(np.int64), max_multiple=max_multiple,
+        tol=ENGINE_TOL, tol_extrap=ENGINE_TOL,
+    )  # fmt: skip
+    return lt.regime != "not settled"
+
+
+def _out_of_reach(
+    scenario: Scenario, sections: NDArray[np.float64], periods: int, max_multiple: int
+) -> bool:
+    """Whether sections 0..n that have not settled cannot settle by the horizon
+    ``periods``: at every period multiple p <= ``max_multiple`` the distance d_p =
+    |s_n - s_(n-p)| shrank over the last `REACH_WINDOW` periods (a steady approach, not
+    a regime changing), and projected to the horizon at `REACH_SPEEDUP` times that rate
+    in log it stays above `REACH_MARGIN` engine tolerances -- the repeat and contraction
+    tests of the classifier need it within one, or within (1 - r) / r of one. False
+    before the window (n < `REACH_WINDOW` + max_multiple) and wherever some d_p did not
+    shrink: such a state runs on."""
+    n = len(sections) - 1
+    if n < REACH_WINDOW + max_multiple or n >= periods:
+        return False
+    p = np.arange(1, max_multiple + 1)
+    now = np.abs(sections[n] - sections[n - p]).sum(axis=1)
+    then = np.abs(sections[n - REACH_WINDOW] - sections[n - REACH_WINDOW - p]).sum(axis=1)
+    if not np.all(now < then):
+        return False
+    rate = (now / then) ** (REACH_SPEEDUP / REACH_WINDOW)  # per period
+    at_horizon = now * rate ** (periods - n)
+    return bool(np.all(at_horizon > REACH_MARGIN * ENGINE_TOL * (1.0 + scenario.alpha)))
+
+
+def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
+    """The long-term regime of an engine run, by the reference's Poincare classifier.
+
+    Sections are the run's (x, v) at t = k T_b, interpolated linearly between samples
+    (O(dt^2) for x); stick time per period is the share of its samples that the
+    segmentation (`compare.events.segment`) calls sticking, so a period stuck throughout
+    counts exactly one period; sticks begun and reversals (a slide sample followed by one
+    of the opposite direction) are counted per period from the same segmentation.
+    Tolerances are `ENGINE_TOL`.
+    """
+    s = traj.scenario
+    period = s.period_b
+    sections = engine_sections(traj)
+    n = len(sections) - 1
+    codes = segment(traj).codes.astype(np.int64)
+    stuck = codes == STICK
+    which = np.minimum((traj.t / period + 1e-9).astype(np.int64), n)  # period of each sample
+
+    def per_period(at: NDArray[np.intp]) -> NDArray[np.int64]:
+        return np.bincount(which[at], minlength=n + 1)[:n]
+
+    samples = np.bincount(which, minlength=n + 1)[:n]
+    stick_samples = np.bincount(which, weights=stuck, minlength=n + 1)[:n]
+    stick_time = stick_samples / np.maximum(samples, 1) * (2.0 * np.pi / s.Omega)
+    stick_starts = per_period(np.flatnonzero(stuck[1:] & ~stuck[:-1]) + 1)
+    reversals = per_period(np.flatnonzero(codes[1:] * codes[:-1] == -1) + 1)  # slide to slide
+    return classify_sections(
+        s, sections, stick_time, stick_starts, reversals=reversals,
+        max_multiple=max_multiple, tol=ENGINE_TOL, tol_extrap=ENGINE_TOL,
+    )  # fmt: skip
+
+
+class _StateLooks:
+    """The early stop of one engine state: when it is looked at (`looks`), and what a look
+    at its run so far decides (`see`) -- the rule of `engine_state`, written once for a
+    state run alone and for the states of a batch (`engine_batch_states`)."""
+
+    def __init__(
+        self, scenario: Scenario, *, periods: int, max_multiple: int, early_stop: bool
+    ) -> None:
+        self.scenario, self.periods, self.max_multiple = scenario, periods, max_multiple
+        #: The run lengths [surface periods] at which the state is looked at.
+        self.looks = list(range(1, periods + 1)) if early_stop else [periods]
+        #: What the previous look settled on, if it did.
+        self.named: tuple[str, int] | None = None
+        #: The state's (long-term regime, engine message, periods run) once it stopped.
+        self.result: tuple[LongTerm | None, str, int] | None = None
+
+    def see(self, traj: Trajectory, ran: int) -> bool:
+        """Look at the state's run of ``ran`` surface periods (one of `looks`): whether
+        it stops here (then `result` holds what it settled on, or the engine's message)."""
+        if not traj.ok:
+            self.result = None, traj.message, ran
+            return True
+        if ran < self.periods:
+            sections = engine_sections(traj)
+            if not _may_have_settled(self.scenario, sections, self.max_multiple):
+                self.named = None
+                if not _out_of_reach(self.scenario, sections, self.periods, self.max_multiple):
+                    return False
+                self.result = engine_long_term(traj, max_multiple=self.max_multiple), "", ran
+                return True
+        lt = engine_long_term(traj, max_multiple=self.max_multiple)
+        settled = (lt.regime, lt.period_multiple) if lt.regime != "not settled" else None
+        if ran == self.periods or (settled is not None and settled == self.named):
+            self.result = lt, "", ran
+            return True
+        self.named = settled
+        return False
+
+    def see_or_fail(self, traj: Trajectory, ran: int) -> bool:
+        """`see`, where a look that raises stops the state with the error (as
+        `_state_rows` makes a state that raises a failed row: no periods counted)."""
+        try:
+            return self.see(traj, ran)
+        except Exception as exc:  # a failing state is a row, not a failed batch
+            self.result = None, f"{type(exc).__name__}: {exc}", 0
+            return True
+
+    @property
+    def stopped(self) -> tuple[LongTerm | None, str, int]:
+        """`result`, once the state has stopped (its last look, at ``periods``, stops it)."""
+        assert self.result is not None, "the state is still running"
+        return self.result
+
+
+def engine_state(
+    run: EngineRun,
+    scenario: Scenario,
+    x0: float | None,
+    v0: float | None,
+    *,
+    periods: int,
+    max_multiple: int = 8,
+    early_stop: bool = True,
+) -> tuple[LongTerm | None, str, int]:
+    """The long-term regime of one engine state (`engine_long_term`), the engine's
+    message when its run failed, and the surface periods it ran.
+
+    With ``early_stop`` the run goes one surface period at a time, of one resumable
+    `engines.Run` (each period continues from the engine's own state, so the samples are
+    those of one long run), and is looked at after each period. It stops at the first
+    look where the whole run so far has settled, and settled on the same regime and
+    period at the look before -- the regime the classifier names for a run of that many
+    periods, as for a one-shot run of that length. One look is not enough: sections can
+    repeat within `ENGINE_TOL` for a period of a transient (Omega 0.948, alpha 9.62, eta
+    0.85, ``stretched``: a stick-slip "cycle" at period 15, a stick from period 16 on, in
+    pymunk and mujoco-joint alike). It also stops, "not settled", at a look where the
+    sections are out of reach of settling by ``periods`` (`_out_of_reach`); a state that
+    does neither runs all ``periods``. A look whose sections alone cannot have settled
+    (`_may_have_settled`) skips the classification.
+    Without ``early_stop``, it runs all ``periods`` and is classified once.
+    """
+    state = _StateLooks(scenario, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
+    with run.start(scenario, x0=x0, v0=v0) as engine_run:
+        for ran in state.looks:
+            if state.see(engine_run.advance(ran * scenario.period_b), ran):
+                break
+    return state.stopped
+
+
+def engine_batch_states(
+    run: EngineRun,
+    states: list[tuple[Scenario, float | None, float | None]],
+    *,
+    periods: int,
+    max_multiple: int = 8,
+    early_stop: bool = True,
+) -> list[tuple[LongTerm | None, str, int]]:
+    """`engine_state` of each (scenario, x0, v0) of ``states``, run together as one batch
+    of the engine (`EngineRun.start_batch`; the scenarios share their surface period, so
+    every state has the same looks).
+
+    At each look every state still running is looked at as `engine_state` looks at it,
+    and the batch goes on until every state has stopped: a state that stopped goes on
+    being stepped with the others, but what it settled on is its look's, so each state's
+    result is the one `engine_state` gives on the same trajectory.
+
+    Raises
+    ------
+    ValueError
+        When the scenarios do not share their surface period, or the engine refuses the
+        batch (`engines.Engine.start_batch`).
+    """
+    period = states[0][0].period_b
+    if any(s.period_b != period for s, _, _ in states):
+        raise ValueError(
+            "states must share their surface period (one Omega), got "
+            f"{sorted({s.period_b for s, _, _ in states})} s"
+        )
+    looked = [
+        _StateLooks(s, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
+        for s, _, _ in states
+    ]
+    with run.start_batch(states) as batch:
+        for ran in looked[0].looks:
+            running = [k for k, state in enumerate(looked) if state.result is None]
+            trajs = batch.advance(ran * period, read=running)  # a stopped state is not read
+            seen = zip(running, trajs, strict=True)
+            if all([looked[k].see_or_fail(traj, ran) for k, traj in seen]):
+                break
+    return [state.stopped for state in looked]
