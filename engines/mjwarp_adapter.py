@@ -58,22 +58,23 @@ import functools
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
 
 from reference import Scenario, Trajectory
 
-from .base import Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper, note_plate_tracking
+from .base import BatchStepper, Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 from .mujoco_adapter import (
     JOINT_SETTINGS,
     JOINT_TUNED,
+    SATURATION_TOL,
     MujocoJoint,
     joint_settings_in_force,
+    joint_trajectory,
     observed_switch,
     port_xml,
-    thinned_samples,
 )
 
 __all__ = ["MujocoWarp"]
@@ -119,24 +120,32 @@ def _quiet(wp: Any) -> Iterator[None]:
 
 
 class _World:
-    """The MuJoCo Warp model and data of a run on the CPU device, ``nworld`` copies of the
-    run's start, and the host views a stepping loop writes and reads."""
+    """The MuJoCo Warp model and data of runs on the CPU device: one world per run of
+    ``specs`` (their model is the first's: `Engine.start_batch` checked they share it),
+    each from its run's start, with its own row of ``dof_frictionloss`` (a model field
+    MuJoCo Warp batches per world, ``put_model(batch_sizes=...)``); and the host views a
+    stepping loop writes and reads."""
 
-    def __init__(self, spec: RunSpec, nworld: int = 1) -> None:
+    def __init__(self, specs: Sequence[RunSpec]) -> None:
         import mujoco
 
         wp, mjw = _warp()
         self.wp, self.mjw = wp, mjw
-        mjm = mujoco.MjModel.from_xml_string(port_xml(spec))
+        mjm = mujoco.MjModel.from_xml_string(port_xml(specs[0]))
         mjd = mujoco.MjData(mjm)
-        qpos, qvel, _ = _JOINT.initial_qpos_qvel(mjm, spec)
+        qpos, qvel, _ = _JOINT.initial_qpos_qvel(mjm, specs[0])
         mjd.qpos[:], mjd.qvel[:] = qpos, qvel
+        nworld = len(specs)
         with self.on_cpu():
-            self.m = mjw.put_model(mjm)
+            self.m = mjw.put_model(mjm, batch_sizes={"dof_frictionloss": nworld})
             self.d = mjw.put_data(mjm, mjd, nworld=nworld)
         #: Host views of the device arrays (the CPU device shares its memory with numpy).
         self.ctrl = self.d.ctrl.numpy()
         self.frictionloss = self.m.dof_frictionloss.numpy()
+        self.qpos, self.qvel = self.d.qpos.numpy(), self.d.qvel.numpy()
+        self.qfrc = self.d.qfrc_constraint.numpy()
+        for k, spec in enumerate(specs[1:], start=1):
+            self.qpos[k], self.qvel[k], _ = _JOINT.initial_qpos_qvel(mjm, spec)
         #: What a step starts from (`save`, `restore`): the state and the solver warmstart.
         self._state = (self.d.qpos, self.d.qvel, self.d.qacc_warmstart, self.d.time)
         self._saved = [wp.empty_like(a) for a in self._state]
@@ -159,7 +168,8 @@ class _World:
             self.wp.copy(now, kept)
 
     def step(self, ctrl: Any) -> None:
-        """One step of every world with the control row(s) ``ctrl``."""
+        """One step of every world with the control row(s) ``ctrl`` (one row, or one a
+        world)."""
         self.ctrl[:] = ctrl
         self.mjw.step(self.m, self.d)
 
@@ -189,6 +199,11 @@ class MujocoWarp(Engine):
     def _start(self, spec: RunSpec, meta: dict[str, Any]) -> Stepper:
         return _WarpStepper(spec, meta)
 
+    def _start_batch(
+        self, specs: Sequence[RunSpec], metas: Sequence[dict[str, Any]]
+    ) -> BatchStepper:
+        return _WarpBatchStepper(specs, metas)
+
     def world_steps_per_second(
         self, scenario: Scenario, *, t_end: float, dt: float, nworld: int, profile: str = "tuned"
     ) -> float:
@@ -206,7 +221,7 @@ class MujocoWarp(Engine):
         if isinstance(nworld, bool) or not isinstance(nworld, int) or nworld < 1:
             raise ValueError(f"nworld must be an integer >= 1, got {nworld!r}")
         spec = self.run_spec(scenario, t_end=t_end, dt=dt, friction="kinetic", profile=profile)
-        world = _World(spec, nworld)
+        world = _World([spec] * nworld)
         control = _JOINT.controls(spec.scenario, spec.dt, 0, spec.steps + 1)
         with world.on_cpu():
             world.step(control[0])
@@ -220,90 +235,120 @@ class MujocoWarp(Engine):
 
 
 class _WarpStepper(Stepper):
-    """A MuJoCo Warp run in progress: the model and data after the steps taken, the switch's
-    state, the outputs of every step so far.
-
-    It steps one step at a time from its own data, so a run in chunks is the one-shot run.
-    """
+    """A MuJoCo Warp run in progress: a batch of one world (`_WarpBatchStepper`)."""
 
     def __init__(self, spec: RunSpec, meta: dict[str, Any]) -> None:
-        self.spec, self.meta = spec, meta
-        self.world = _World(spec)
+        self.runs = _WarpBatchStepper([spec], [meta], batch=False)
+
+    def advance(self, records: int) -> None:
+        self.runs.advance(records)
+
+    def trajectory(self) -> Trajectory:
+        return self.runs.trajectory(0)
+
+
+class _WarpBatchStepper(BatchStepper):
+    """MuJoCo Warp runs in progress, one world each in one `_World` (rule 22): the model
+    and data after the steps taken, each run's switch state and the outputs of every step
+    so far.
+
+    It steps one step at a time from its own data, so a run in chunks is the one-shot run.
+    A step is one `mujoco_warp.step` of every world, each with its run's plate controls
+    and frictionloss; the switch decides for each world by its run's own `observed_switch`,
+    asked only where the step may end a phase (as MJX's batch: a stuck block whose
+    friction saturated, or a sliding one held off its bound). Where some run slips,
+    every world goes back to the state saved before the step and takes it again, the runs
+    that slip with mu_k N, the others with the bound they had: a world's step depends on
+    its own data only, so theirs is the same step again, bit for bit
+    (tests/test_mjwarp_batch.py).
+    """
+
+    def __init__(
+        self, specs: Sequence[RunSpec], metas: Sequence[dict[str, Any]], *, batch: bool = True
+    ) -> None:
+        self.specs, self.metas, self.batch = tuple(specs), tuple(metas), batch
+        self.world = _World(specs)
         m = self.world.m
-        meta["settings"] = joint_settings_in_force(
-            spec.settings,
+        in_force = joint_settings_in_force(
+            specs[0].settings,
             integrator=m.opt.integrator,
             noslip_iterations=m.opt.noslip_iterations,
             solref=m.dof_solref.numpy()[0, 1],
             solimp=m.dof_solimp.numpy()[0, 1],
         )
-        s = spec.scenario
-        self.bounds = (s.F_s, s.F_k)
-        self.switch = spec.friction == "switch"
-        self.stuck = PaperLawSwitch(spec).stuck
-        self.decide = observed_switch(spec)
-        self.outs: list[np.ndarray] = []  # per advance: the 5 outputs of each step taken
-        self.flags: list[np.ndarray] = []  # per advance: the stick state after each step
+        for meta in metas:
+            meta["settings"] = dict(in_force)
+        self.switch = specs[0].friction == "switch"
+        #: Each run's frictionloss bounds (mu_s N, mu_k N), stick state and decisions.
+        self.bounds = np.array([(s.scenario.F_s, s.scenario.F_k) for s in specs])
+        self.stuck = np.array([PaperLawSwitch(spec).stuck for spec in specs])
+        self.decide = [observed_switch(spec) for spec in specs]
+        self.outs: list[np.ndarray] = []  # per advance: (steps, runs, 5) outputs, float32
+        self.flags: list[np.ndarray] = []  # per advance: (steps, runs) stick states
         self.steps = 0  # steps taken
-        self.redone = 0
+        self.redone = np.zeros(len(specs), dtype=np.int64)  # steps redone, per run
 
     def advance(self, records: int) -> None:
-        spec, world = self.spec, self.world
-        s, dt = spec.scenario, spec.dt
-        stop = records * spec.record_every
+        specs, world = self.specs, self.world
+        dt = specs[0].dt
+        stop = records * specs[0].record_every
         first, nstep = self.steps, stop - self.steps
-        control = _JOINT.controls(s, dt, first, nstep)
+        control = np.stack([_JOINT.controls(s.scenario, dt, first, nstep) for s in specs], axis=1)
         t_end_of_step = np.arange(first + 1, stop + 1, dtype=np.float64) * dt
-        plate_accel = -(s.omega_b**2) * s.plate_position(t_end_of_step)
-        out = np.empty((nstep, 5))
-        flag = np.empty(nstep, dtype=bool)
-        d = world.d
-        qpos, qvel, frc = d.qpos.numpy(), d.qvel.numpy(), d.qfrc_constraint.numpy()
+        plate_accel = np.stack(
+            [-(s.scenario.omega_b**2) * s.scenario.plate_position(t_end_of_step) for s in specs],
+            axis=1,
+        )
+        out = np.empty((nstep, len(specs), 5), dtype=np.float32)
+        flag = np.empty((nstep, len(specs)), dtype=bool)
+        qpos, qvel, frc = world.qpos, world.qvel, world.qfrc
         with world.on_cpu():
             for j in range(nstep):
                 if self.switch:
-                    world.frictionloss[0, 1] = self.bounds[0 if self.stuck else 1]
-                    if self.stuck:
+                    bound = np.where(self.stuck, self.bounds[:, 0], self.bounds[:, 1])
+                    world.frictionloss[:, 1] = bound
+                    if self.stuck.any():
                         world.save()
                 world.step(control[j])
                 if self.switch:
-                    x_end = float(qpos[0, 0] + qpos[0, 1])
-                    stuck, redo = self.decide(self.stuck, frc[0, 1], x_end, plate_accel[j])
-                    if redo:  # a slip in this step: take it again with mu_k N
+                    redo = self._decide(bound, plate_accel[j])
+                    if redo.any():  # a slip in this step: take it again with mu_k N
                         world.restore()
-                        world.frictionloss[0, 1] = self.bounds[1]
+                        world.frictionloss[redo, 1] = self.bounds[redo, 1]
                         world.step(control[j])
-                        self.redone += 1
-                    self.stuck = bool(stuck)
-                out[j] = (
-                    qpos[0, 0] + qpos[0, 1],
-                    qvel[0, 0] + qvel[0, 1],
-                    qpos[0, 0],
-                    qvel[0, 0],
-                    frc[0, 1],
-                )
+                        self.redone += redo
+                out[j, :, 0] = qpos[:, 0] + qpos[:, 1]
+                out[j, :, 1] = qvel[:, 0] + qvel[:, 1]
+                out[j, :, 2] = qpos[:, 0]
+                out[j, :, 3] = qvel[:, 0]
+                out[j, :, 4] = frc[:, 1]
                 flag[j] = self.stuck
         self.outs.append(out)
         self.flags.append(flag)
         self.steps = stop
 
-    def trajectory(self) -> Trajectory:
-        spec, meta = self.spec, self.meta
-        s = spec.scenario
-        t, rec = thinned_samples(spec, np.concatenate(self.outs)[: self.steps])
-        note_plate_tracking(meta, s, rec[2], s.plate_position(t))
-        meta["precision"] = "float32"
+    def _decide(self, bound: np.ndarray, plate_accel: np.ndarray) -> np.ndarray:
+        """The switch's decisions on the step just taken with frictionloss ``bound``
+        (per run), the plate's accelerations at its end given: each run's stick state
+        updated, and the runs whose step is to be redone (a slip)."""
+        world = self.world
+        friction = world.qfrc[:, 1]
+        x_end = world.qpos[:, 0] + world.qpos[:, 1]
+        # `_need_seen`'s test of saturation (a NaN saturates: a stuck run asks, and slips)
+        saturated = ~(np.abs(friction) < bound * (1 - SATURATION_TOL))
+        redo = np.zeros(len(self.specs), dtype=bool)
+        for k in np.flatnonzero(self.stuck == saturated):
+            decided = self.decide[k](self.stuck[k], friction[k], float(x_end[k]), plate_accel[k])
+            self.stuck[k], redo[k] = decided
+        return redo
+
+    def trajectory(self, index: int) -> Trajectory:
+        spec, meta = self.specs[index], self.metas[index]
+        notes: dict[str, Any] = {"precision": "float32"}
         if self.switch:
-            held = np.concatenate(self.flags)
-            meta["coefficient_switches"] = int(np.count_nonzero(np.diff(held.astype(np.int8))))
-            meta["redone_steps"] = self.redone
-        return Trajectory(
-            scenario=s,
-            t=t,
-            x=rec[0].copy(),
-            v=rec[1].copy(),
-            x_b=rec[2].copy(),
-            v_b=rec[3].copy(),
-            friction=rec[4].copy(),
-            meta=meta,
-        )
+            notes["redone_steps"] = int(self.redone[index])
+        if self.batch:
+            notes["batch"] = len(self.specs)
+        per_step = np.concatenate([out[:, index] for out in self.outs])
+        held = np.concatenate([flag[:, index] for flag in self.flags])
+        return joint_trajectory(spec, meta, per_step, held, **notes)

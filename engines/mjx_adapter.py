@@ -67,15 +67,7 @@ import numpy as np
 
 from reference import Trajectory
 
-from .base import (
-    BatchStepper,
-    Capabilities,
-    Engine,
-    PaperLawSwitch,
-    RunSpec,
-    Stepper,
-    note_plate_tracking,
-)
+from .base import BatchStepper, Capabilities, Engine, PaperLawSwitch, RunSpec, Stepper
 from .mujoco_adapter import (
     INTEGRATOR,
     JOINT_SETTINGS,
@@ -83,9 +75,9 @@ from .mujoco_adapter import (
     SATURATION_TOL,
     MujocoJoint,
     joint_settings_in_force,
+    joint_trajectory,
     observed_switch,
     port_xml,
-    thinned_samples,
 )
 from .settings import Setting, SettingsSpace, SettingValue
 
@@ -424,23 +416,8 @@ def _trajectory(
 ) -> Trajectory:
     """The trajectory of a run's first ``steps`` steps from its chunks' outputs (``outs``:
     the 5 outputs of each step; ``flags``: the stick state after each)."""
-    s = spec.scenario
-    t, rec = thinned_samples(spec, np.concatenate(outs)[:steps].astype(np.float64, copy=False))
-    note_plate_tracking(meta, s, rec[2], s.plate_position(t))
-    meta["chunk"] = CHUNK
-    if spec.friction == "switch":
-        held = np.concatenate(flags)[:steps]
-        meta["coefficient_switches"] = int(np.count_nonzero(np.diff(held.astype(np.int8))))
-    return Trajectory(
-        scenario=s,
-        t=t,
-        x=rec[0].copy(),
-        v=rec[1].copy(),
-        x_b=rec[2].copy(),
-        v_b=rec[3].copy(),
-        friction=rec[4].copy(),
-        meta=meta,
-    )
+    held = np.concatenate(flags)[:steps]
+    return joint_trajectory(spec, meta, np.concatenate(outs)[:steps], held, chunk=CHUNK)
 
 
 class _MjxStepper(Stepper):

@@ -62,6 +62,7 @@ __all__ = [
     "MujocoContact",
     "MujocoJoint",
     "joint_settings_in_force",
+    "joint_trajectory",
     "observed_switch",
     "port_xml",
     "servo_without_pid",
@@ -656,6 +657,36 @@ def thinned_samples(
     rows[4, 0] = rows[4, 1]
     t = np.arange(len(per_step) // every + 1, dtype=np.float64) * every * spec.dt
     return t, rows
+
+
+def joint_trajectory(
+    spec: RunSpec,
+    meta: dict[str, Any],
+    per_step: NDArray[np.floating[Any]],
+    held: NDArray[np.bool_],
+    **notes: Any,
+) -> Trajectory:
+    """The trajectory of a run of ``mujoco-joint``'s model outside C MuJoCo (MJX, MuJoCo
+    Warp) from what each of its steps gave: ``per_step`` the (steps, 5) outputs of
+    `thinned_samples` (float32 or float64: widened exactly), ``held`` the stick state
+    after each step (for a ``"switch"`` run its changes are ``coefficient_switches``). Its
+    ``meta`` gets the plate tracking (rule 8), then ``notes``, then the switches."""
+    s = spec.scenario
+    t, rec = thinned_samples(spec, per_step.astype(np.float64, copy=False))
+    note_plate_tracking(meta, s, rec[2], s.plate_position(t))
+    meta.update(notes)
+    if spec.friction == "switch":
+        meta["coefficient_switches"] = int(np.count_nonzero(np.diff(held.astype(np.int8))))
+    return Trajectory(
+        scenario=s,
+        t=t,
+        x=rec[0].copy(),
+        v=rec[1].copy(),
+        x_b=rec[2].copy(),
+        v_b=rec[3].copy(),
+        friction=rec[4].copy(),
+        meta=meta,
+    )
 
 
 def servo_without_pid(xml: str) -> str:
