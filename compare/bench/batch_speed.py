@@ -1,18 +1,21 @@
 """Benchmark: an engine's state-steps per second in one batch against one state at a time.
 
-``python -m compare.bench.batch_speed`` runs, for each batch size n, the n states of an
-atlas strip (one Omega, alpha spread over 0.1..20, the initial states of
-`compare.atlas.cells.INITIAL_STATES` but the sliding cycle in turn) for the same number of
-steps twice: as one batch (`engines.Engine.start_batch`) and one state at a time
-(`engines.Engine.simulate`), and prints the state-steps per second of both, medians of
-`REPEATS`. The compilations (MJX: one per batch size and friction kind) are made before
-the timing. The default engine is MJX, the one built-in adapter whose runs batch.
+``python -m compare.bench.batch_speed [--engine NAME] [--friction MODE] [--steps N]
+[--sizes N ...]`` runs, for each batch size n, the n states of an atlas strip (one Omega,
+alpha spread over 0.1..20, the initial states of `compare.atlas.cells.INITIAL_STATES` but
+the sliding cycle in turn) for the same number of steps twice: as one batch
+(`engines.Engine.start_batch`) and one state at a time (`engines.Engine.simulate`), and
+prints the state-steps per second of both, medians of `REPEATS`. The compilations (MJX:
+one per batch size and friction kind; MuJoCo Warp: its kernels' load, once) are made
+before the timing. The default engine is MJX; ``mujoco-warp`` batches too (its worlds).
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,10 +95,17 @@ def _alone(engine: Engine, states: States, friction: str, steps: int, dt: float)
     return time.perf_counter() - start
 
 
-def main() -> None:
-    """Print the table."""
+def main(argv: Sequence[str] | None = None) -> None:
+    """Print the table of the engine, friction mode, steps and batch sizes given."""
+    parser = argparse.ArgumentParser(prog="python -m compare.bench.batch_speed")
+    parser.add_argument("--engine", default="mjx", help="a variant whose runs batch")
+    parser.add_argument("--friction", default="switch")
+    parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[8, 24])
+    args = parser.parse_args(argv)
+    timings = run(tuple(args.sizes), variant=args.engine, friction=args.friction, steps=args.steps)
     print(f"{'states':>6} {'steps':>6} {'batched/s':>10} {'alone/s':>10} {'ratio':>6}")
-    for t in run():
+    for t in timings:
         print(
             f"{t.states:6d} {t.steps:6d} {t.batched:10.3g} {t.alone:10.3g} "
             f"{t.batched / t.alone:6.2f}"
