@@ -36,6 +36,21 @@ run on a machine compiles them (84 s there), into Warp's kernel cache (``$WARP_C
 else the user cache directory, ``~/.cache/warp/<version>`` on Linux; 5.5 MB), which every
 later process reuses. Nothing else is written.
 
+Batched runs (`Engine.start_batch`, rule 22): the runs of a batch (cells of one eta that
+differ in the plate's amplitude and frequency, and in their starts) are the worlds of one
+data, stepped by the same launches: the plate's controls a row a world, and the block's
+``dof_frictionloss`` a row a world (a model field MuJoCo Warp batches:
+``put_model(batch_sizes=...)``, its kernels reading row ``worldid % rows``). The switch
+decides for each world by its run's own `observed_switch`; where some world slips, every
+world goes back to the state saved before the step and takes it again, those that slip
+with mu_k N, the others with their bound (one launch steps every world, not some). Each
+run's samples are its run alone's, bit for bit (a world's float32 step reads its own rows
+only; tests/test_mjwarp_batch.py), and a run alone is a batch of one world. Measured by
+``python -m compare.bench.batch_speed --engine mujoco-warp --steps 500`` (`switch`, build
+included, medians of 3, on the shared 2-core machine): a batch of 8 states steps 615
+state-steps/s against 81 one at a time (7.6x), one of 24 states 1.81e3 against 79 (22.9x):
+a step costs about the same launches for 1 to 24 worlds.
+
 Friction is the frictionloss constraint force on the block's joint (``qfrc_constraint``),
 the friction the step applied; sample k is the state after k steps with the friction of
 step k, and the first sample repeats the first step's.
