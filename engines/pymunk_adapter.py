@@ -274,7 +274,8 @@ class _PymunkStepper(Stepper):
         self.spec, self.meta = spec, meta
         self.model = build_model(spec)
         self.records = 0
-        self.x, self.v = [spec.x0], [spec.v0]
+        # the samples' x and v, an array per advance (a look rebuilds the run: no list of floats)
+        self.x, self.v = [np.array([spec.x0])], [np.array([spec.v0])]
         self.jx: list[np.ndarray] = []  # contact impulses (x, y) per chunk of records
         self.secant: list[np.ndarray] = []  # plate velocity of each recorded step
         self.lost = ""
@@ -309,7 +310,8 @@ class _PymunkStepper(Stepper):
         shape, cspace, step = model.block_shape._shape, model.space._space, model.space.step
         load = (0.0, -s.load)
         dt, lead = spec.dt, _lead(spec)
-        x, v = self.x, self.v
+        x: list[float] = []
+        v: list[float] = []
         rule = self.rule
         if rule is not None:
             mu, switches = self.mu, self.switches
@@ -342,6 +344,8 @@ class _PymunkStepper(Stepper):
                 x.append(p_vec.x + v_now * lead)
                 v.append(v_now)
         self.records = records
+        self.x.append(np.array(x))
+        self.v.append(np.array(v))
         if impulses.num != 2 * n_rec and not self.lost:
             self.lost = (
                 f"contact lost: {impulses.num // 2} contact records for {n_rec} recorded steps"
@@ -373,8 +377,8 @@ class _PymunkStepper(Stepper):
         return Trajectory(
             scenario=s,
             t=t_rec,
-            x=np.asarray(self.x),
-            v=np.asarray(self.v),
+            x=np.concatenate(self.x),
+            v=np.concatenate(self.v),
             x_b=s.plate_position(t_rec),
             v_b=v_b,
             # The start has no step yet: it repeats the forces of the first recorded step.

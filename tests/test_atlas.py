@@ -19,12 +19,15 @@ from compare.atlas.cells import (
     reference_rows,
 )
 from compare.atlas.engine_states import (
+    CHUNK_PERIODS,
     ENGINE_TOL,
+    FIRST_LOOKS,
     REACH_MARGIN,
     REACH_WINDOW,
     engine_long_term,
     engine_sections,
     engine_state,
+    look_periods,
 )
 from compare.atlas.sweep import Sweep, run_task
 from compare.engine_runs import EngineRun, expand
@@ -142,9 +145,9 @@ def test_engine_state_stops_once_settled():
     run = EngineRun("pymunk", "switch")
     s = Scenario.from_dimensionless(alpha=1.0, Omega=0.6, eta=0.85)
     x0, v0 = initial_state(s, "still")  # type: ignore[misc]
-    periods = 20
+    periods = FIRST_LOOKS + 2 * CHUNK_PERIODS
     lt, error, ran = engine_state(run, s, x0, v0, periods=periods)
-    assert lt is not None and error == "" and 2 < ran < periods
+    assert lt is not None and error == "" and 2 < ran <= FIRST_LOOKS  # looked every period
     one_shot = engine_long_term(run.simulate(s, t_end=ran * s.period_b, x0=x0, v0=v0))
     assert (lt.regime, lt.period_multiple, lt.settled_after) == (
         one_shot.regime, one_shot.period_multiple, one_shot.settled_after
@@ -201,10 +204,11 @@ def test_a_skipped_look_is_one_that_does_not_settle(omega, alpha, state):
 
 def test_engine_state_that_never_settles_runs_the_horizon():
     """A slide from rest at Omega 2.5, alpha 15 approaches its cycle too slowly for the
-    engine's sections to settle in 17 periods, a horizon shorter than the out-of-reach
-    stop's window (10 periods at 8 period multiples): it runs exactly 17, the row says so."""
+    engine's sections to settle in 17 periods (a horizon off the look grid, shorter than
+    the out-of-reach stop's window: 10 periods at 8 period multiples): it runs exactly 17,
+    the row says so."""
     run = EngineRun("pymunk", "switch")
-    periods = 17
+    periods = FIRST_LOOKS + CHUNK_PERIODS + 2
     rows = engine_rows(run, 0.85, (0, 0, 2.5, 15.0), periods=periods, states=("rest",))
     assert (rows[0]["regime"], rows[0]["periods_run"]) == ("not settled", periods)
     ref = reference_rows(0.85, [(0, 0, 2.5, 15.0)], periods=periods, states=("rest",))
@@ -214,7 +218,7 @@ def test_engine_state_that_never_settles_runs_the_horizon():
 
 @pytest.mark.parametrize("engine", ["pymunk", "mujoco-joint"])
 def test_a_state_out_of_reach_stops_as_its_horizon_would_end(engine):
-    """The same slide over 50 periods: at its first look past the window (period 18) its
+    """The same slide over 50 periods: at its first look past the window (period 20) its
     sections are still shrinking, thousands of tolerances off, and stop "not settled"; run
     the whole horizon, it is "not settled" too, and at period 50 its distance at every
     period multiple is still above the margin the stop projected (measured: 85 tolerances
@@ -224,7 +228,7 @@ def test_a_state_out_of_reach_stops_as_its_horizon_would_end(engine):
     x0, v0 = initial_state(s, "rest")  # type: ignore[misc]
     early, _, ran = engine_state(run, s, x0, v0, periods=50)
     assert early is not None and early.regime == "not settled"
-    assert ran == REACH_WINDOW + 8
+    assert ran == min(k for k in look_periods(50) if k >= REACH_WINDOW + 8)
     full, _, _ = engine_state(run, s, x0, v0, periods=50, early_stop=False)
     assert full is not None and full.regime == "not settled"
     sec = full.sections

@@ -8,7 +8,7 @@ sections of an engine's samples (`compare.atlas.engine_states.engine_long_term`)
 state of one cell is one row, labelled by its ``source``: ``"reference"``, or the
 `EngineRun.slug` of an engine run.
 
-An engine state runs period by period and stops once its sections settle by that
+An engine state runs in chunks of surface periods and stops once its sections settle by that
 classifier, or once they are out of reach of settling within the horizon
 (`compare.atlas.engine_states`); one that does neither runs the whole horizon. Every row
 says how many periods its state ran (``periods_run``). An engine whose runs batch

@@ -2,9 +2,10 @@
 reference's Poincare classifier, stopping once it has settled -- or once it is out of
 reach of settling within the horizon.
 
-An engine state runs one surface period at a time (a resumable `engines.Run`, each
-period continuing from the engine's own state) and is looked at after each: it stops at
-the second look in a row whose sections have settled on the same regime and period
+An engine state runs in chunks of surface periods (a resumable `engines.Run`, each chunk
+continuing from the engine's own state: every period for the first `FIRST_LOOKS`, then
+`CHUNK_PERIODS` at a time) and is looked at after each: it stops at the second look in a
+row whose sections have settled on the same regime and period
 (`engine_state`). A state whose sections are still far from repeating at every period
 multiple, and not closing in fast enough to repeat within the horizon even at twice
 their recent rate (`_out_of_reach`), stops "not settled" as its whole horizon would
@@ -25,7 +26,9 @@ from ..engine_runs import EngineRun
 from ..events import segment
 
 __all__ = [
+    "CHUNK_PERIODS",
     "ENGINE_TOL",
+    "FIRST_LOOKS",
     "REACH_MARGIN",
     "REACH_SPEEDUP",
     "REACH_WINDOW",
@@ -33,6 +36,7 @@ __all__ = [
     "engine_long_term",
     "engine_sections",
     "engine_state",
+    "look_periods",
 ]
 
 #: Section tolerances for engine runs, in units of (1 + alpha): tuned engines at
@@ -40,6 +44,14 @@ __all__ = [
 #: their sections cannot repeat more tightly than that; a repeat or a geometric tail
 #: within it settles the regime's name, which is all the atlas compares.
 ENGINE_TOL = 1e-3
+#: Early stop: an engine state is looked at after each of its first `FIRST_LOOKS` surface
+#: periods, as the exact solver checks its sections every period (most states that stick
+#: settle within 2-4 periods, and a look at a short run costs little), then every
+#: `CHUNK_PERIODS` periods: a look rebuilds the whole run so far, so looking every period
+#: costs more than it saves (measured on 24 Omega x 6 alpha cells of the 24 x 24 atlas:
+#: 313 s with a look every period against 283 s with these).
+FIRST_LOOKS = 10
+CHUNK_PERIODS = 5
 #: The out-of-reach stop (`_out_of_reach`): a state not yet settled is projected from
 #: its last `REACH_WINDOW` periods (the rate at which its sections' distances at each
 #: period multiple shrank over them, a steady approach's multiplier; measured on pymunk
@@ -159,7 +171,7 @@ class _StateLooks:
     ) -> None:
         self.scenario, self.periods, self.max_multiple = scenario, periods, max_multiple
         #: The run lengths [surface periods] at which the state is looked at.
-        self.looks = list(range(1, periods + 1)) if early_stop else [periods]
+        self.looks = look_periods(periods) if early_stop else [periods]
         #: What the previous look settled on, if it did.
         self.named: tuple[str, int] | None = None
         #: The state's (long-term regime, engine message, periods run) once it stopped.
@@ -216,9 +228,10 @@ def engine_state(
     """The long-term regime of one engine state (`engine_long_term`), the engine's
     message when its run failed, and the surface periods it ran.
 
-    With ``early_stop`` the run goes one surface period at a time, of one resumable
-    `engines.Run` (each period continues from the engine's own state, so the samples are
-    those of one long run), and is looked at after each period. It stops at the first
+    With ``early_stop`` the run goes in chunks -- one period at a time for the first
+    `FIRST_LOOKS`, then `CHUNK_PERIODS` at a time (`look_periods`) -- of one resumable
+    `engines.Run` (each chunk continues from the engine's own state, so the samples are
+    those of one long run), and is looked at after each chunk. It stops at the first
     look where the whole run so far has settled, and settled on the same regime and
     period at the look before -- the regime the classifier names for a run of that many
     periods, as for a one-shot run of that length. One look is not enough: sections can
@@ -279,3 +292,19 @@ def engine_batch_states(
             if all([looked[k].see_or_fail(traj, ran) for k, traj in seen]):
                 break
     return [state.stopped for state in looked]
+
+
+def look_periods(periods: int) -> list[int]:
+    """The run lengths [surface periods] at which an early-stopping engine state is looked
+    at: 1, 2, ..., `FIRST_LOOKS`, then every `CHUNK_PERIODS`, and ``periods`` last.
+
+    >>> look_periods(27)
+    [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 15, 20, 25, 27]
+    >>> look_periods(3)
+    [1, 2, 3]
+    """
+    looks = [
+        *range(1, FIRST_LOOKS + 1),
+        *range(FIRST_LOOKS + CHUNK_PERIODS, periods, CHUNK_PERIODS),
+    ]
+    return [k for k in looks if k < periods] + [periods]

@@ -30,7 +30,13 @@ from reference import REFERENCE, Solution, solve
 from reference.scenario import WIPER
 
 from ..atlas.cells import INITIAL_STATES, Axis
-from ..atlas.engine_states import REACH_MARGIN, REACH_SPEEDUP, REACH_WINDOW
+from ..atlas.engine_states import (
+    CHUNK_PERIODS,
+    FIRST_LOOKS,
+    REACH_MARGIN,
+    REACH_SPEEDUP,
+    REACH_WINDOW,
+)
 from ..atlas.outputs import write_outputs
 from ..atlas.sweep import (
     BATCH_CELLS,
@@ -851,9 +857,10 @@ def sweep_command(
         bool,
         typer.Option(
             "--no-early-stop",
-            help="Run every engine state all --periods (default: looked at every period, "
-            "a state stops once its sections settle on the same regime at two looks in a "
-            "row, or, not settled, once they are out of reach of settling within --periods: "
+            help="Run every engine state all --periods (default: looked at every period up "
+            f"to {FIRST_LOOKS}, then every {CHUNK_PERIODS}, a state stops once its sections "
+            "settle on the same regime at two looks in a row, or, not settled, once they "
+            "are out of reach of settling within --periods: "
             f"still shrinking at every period multiple, but {REACH_MARGIN:g} tolerances off "
             f"at the horizon even at {REACH_SPEEDUP:g}x the rate of their last "
             f"{REACH_WINDOW} periods).",
