@@ -153,6 +153,9 @@ class _World:
         nworld = len(specs)
         with self.on_cpu():
             self.m = mjw.put_model(mjm, batch_sizes={"dof_frictionloss": nworld})
+            # no overflow warnings printed from the kernels ("Nan, Inf or huge value in
+            # QACC ..."): a diverged run is a failed run (rule 10), not a line in the output
+            self.m.opt.warn_overflow = 0
             self.d = mjw.put_data(mjm, mjd, nworld=nworld)
         #: Host views of the device arrays (the CPU device shares its memory with numpy).
         self.ctrl = self.d.ctrl.numpy()

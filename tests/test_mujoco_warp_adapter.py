@@ -11,6 +11,8 @@ cache); later processes load them in a few seconds.
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -167,6 +169,24 @@ def test_a_run_prints_and_writes_nothing(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert (done.stdout, done.stderr) == ("", "")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_that_diverges_prints_nothing(tmp_path: Path) -> None:
+    """MuJoCo Warp's kernels print a line when a world's acceleration is not finite; a run
+    that diverges (x0 = 1e36 m: the spring force overflows float32) fails "non-finite
+    state" and prints nothing, in a fresh process."""
+    code = (
+        "import warnings; warnings.simplefilter('ignore')\n"
+        "from engines import REGISTRY; from reference import Scenario\n"
+        "s = Scenario.from_dimensionless(alpha=3.0, Omega=0.5, eta=2 / 3)\n"
+        "traj = REGISTRY['mujoco-warp'].simulate(s, t_end=1e-4, dt=1e-5, x0=1e36, v0=0.0)\n"
+        "assert traj.message == 'non-finite state (diverged)', traj.message\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    assert (done.stdout, done.stderr) == ("", "")
 
 
 def test_kernels_are_in_warps_cache() -> None:

@@ -48,8 +48,8 @@ ENGINE_TOL = 1e-3
 #: periods, as the exact solver checks its sections every period (most states that stick
 #: settle within 2-4 periods, and a look at a short run costs little), then every
 #: `CHUNK_PERIODS` periods: a look rebuilds the whole run so far, so looking every period
-#: costs more than it saves (measured on 24 Omega x 6 alpha cells of the 24 x 24 atlas:
-#: 313 s with a look every period against 283 s with these).
+#: costs more than it saves (24 Omega x 6 alpha cells of the 24 x 24 atlas, pymunk and
+#: mujoco-joint: 313 s with a look every period, 238 s with these; README).
 FIRST_LOOKS = 10
 CHUNK_PERIODS = 5
 #: The out-of-reach stop (`_out_of_reach`): a state not yet settled is projected from
