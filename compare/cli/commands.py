@@ -871,7 +871,8 @@ def sweep_command(
         typer.Option(
             "--no-batch",
             help="Run every engine state on its own (default: an engine whose runs batch, "
-            f"mjx, runs the states of up to {BATCH_CELLS} cells of one Omega together, each "
+            f"mjx or mujoco-warp, runs the states of up to {BATCH_CELLS} cells of one Omega "
+            "together, each "
             "stopping as it would alone, the same rows). Measured: --omega 0.3:3:2 --alpha "
             "0.1:20:8 --periods 10 --engines mjx, 64 s batched against 75 s without, on 2 "
             "workers (each compiles its batch size's scan, ~17 s).",
