@@ -29,6 +29,7 @@ True
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 import time
@@ -248,9 +249,39 @@ LIMIT_SECONDS = 24 * 3600.0
 UNMEASURED_STEPS_PER_SECOND = 1e3
 
 
+#: The run that calibrates the rates to this machine (`machine_scale`): pymunk's tuned
+#: switch, `CALIBRATION_STEPS` steps of the stick-slip case after 200 (the model's build
+#: and the first steps' caches cancel out), best of two.
+CALIBRATION = ("pymunk", "switch", "tuned")
+CALIBRATION_STEPS = 2000
+
+
+@functools.cache
+def machine_scale() -> float:
+    """How many times longer this machine takes for the engines' steps than the machine
+    the rates were measured on: pymunk's `CALIBRATION` run's time here over its
+    tabulated rate's (measured once a process, ~0.05 s; 1.0 where pymunk's run fails).
+    The engines step in Python loops, so their rates scale together with the machine's
+    speed (2026-12-22: 3.2x on a 2-core machine where every estimate came out 3.2x short).
+    """
+    variant, friction, profile = CALIBRATION
+    spec = next(s for s in load_suite(default_suite_path()).scenarios if s.name == "stick-slip")
+    run = EngineRun(variant, friction, profile, 1e-5)
+
+    def wall(steps: int) -> float:
+        return run.simulate(spec.scenario, t_end=steps * 1e-5).run.wall_time
+
+    wall(200)  # imports, caches
+    seconds = min(wall(200 + CALIBRATION_STEPS) - wall(200) for _ in range(2))
+    if not seconds > 0:
+        return 1.0
+    return seconds * STEPS_PER_SECOND[CALIBRATION] / CALIBRATION_STEPS
+
+
 def run_seconds(run: EngineRun, t_end: float) -> float:
-    """Estimated wall seconds of one engine run from t = 0 to ``t_end`` [s]; a
-    configuration never measured (`measure`) at `UNMEASURED_STEPS_PER_SECOND`."""
+    """Estimated wall seconds of one engine run from t = 0 to ``t_end`` [s] on this
+    machine (the tabulated rates scaled by `machine_scale`); a configuration never
+    measured (`measure`) at `UNMEASURED_STEPS_PER_SECOND`."""
     return float(_run_seconds(run, np.asarray(t_end, dtype=float)))
 
 
@@ -260,9 +291,11 @@ def _run_seconds(run: EngineRun, t_end: NDArray[np.float64]) -> NDArray[np.float
     profile = run.profile if run.profile in PROFILES else "tuned"
     start, key = START_SECONDS.get(run.variant, 0.0), (run.variant, run.friction, profile)
     if run.variant in ADAPTIVE:
-        return start + t_end * SECONDS_PER_SIMULATED_SECOND[key]
-    rate = STEPS_PER_SECOND.get(key, UNMEASURED_STEPS_PER_SECOND)
-    return start + np.ceil(t_end / run.dt - 1e-9) / rate
+        seconds = start + t_end * SECONDS_PER_SIMULATED_SECOND[key]
+    else:
+        rate = STEPS_PER_SECOND.get(key, UNMEASURED_STEPS_PER_SECOND)
+        seconds = start + np.ceil(t_end / run.dt - 1e-9) / rate
+    return seconds * machine_scale()
 
 
 def estimate_seconds(runs: Iterable[tuple[EngineRun, float]], *, workers: int = 1) -> float:

@@ -439,11 +439,11 @@ def test_missing_package_reads_unavailable(name: str) -> None:
 
 @pytest.mark.parametrize("name", list(REGISTRY))
 def test_only_an_engine_with_a_batch_stepper_batches(name: str) -> None:
-    """`Engine.batched` is whether the adapter steps runs together (MJX's `_start_batch`);
-    the others refuse a batch before they build anything (tests/test_mjx_batch.py runs
-    MJX's)."""
+    """`Engine.batched` is whether the adapter steps runs together (MJX's and MuJoCo
+    Warp's `_start_batch`); the others refuse a batch before they build anything
+    (tests/test_mjx_batch.py and tests/test_mjwarp_batch.py run the batches)."""
     engine = REGISTRY[name]
-    assert engine.batched == (name == "mjx")
+    assert engine.batched == (name in ("mjx", "mujoco-warp"))
     if not engine.batched:
         with pytest.raises(NotImplementedError, match="has no batched runs"):
             engine.start_batch([(SCENARIO, None, None)], dt=DT)

@@ -29,6 +29,7 @@ from compare.engine_runs import EngineRun
 from compare.files import InputError
 from compare.suite.run import run_suite
 from compare.suite.suite_file import parse_suite
+from reference import REFERENCE
 
 ENGINE = "pymunk_switch_tuned_1e-05"
 #: An engine sweep of 16 cells x 2 states that runs ~10 s on two workers (~1 s a cell).
@@ -125,14 +126,16 @@ def test_a_worker_killed_under_a_task_gives_that_tasks_failed_rows(tmp_path):
     assert proc.returncode == 0, stderr
     rows = load_rows(out)
     failed = rows[rows["regime"] == "failed"]
-    names = {f"cell-{i:04d}-{j:04d}" for i, j in zip(failed["i_omega"], failed["i_alpha"],
+    cells = failed[failed["source"] == ENGINE]
+    names = {f"cell-{i:04d}-{j:04d}" for i, j in zip(cells["i_omega"], cells["i_alpha"],
                                                        strict=True)}  # fmt: skip
-    # the task seen on the worker failed; the worker may have been handed another between
-    # the look and the kill, whose rows fail too (its KilledWorker is as real)
+    # the task seen on the worker failed; the worker may have been handed others between
+    # the look and the kill -- an engine cell or a reference column -- whose rows fail too
+    # (their KilledWorker is as real)
     assert any(key.endswith(f"{ENGINE}-{n}") for key in keys for n in names)
-    assert set(failed["source"]) == {ENGINE}
+    assert set(failed["source"]) <= {ENGINE, REFERENCE}
     assert failed["error"].str.startswith("KilledWorker").all()
-    assert len(failed) == 2 * len(names)  # rest and still, both exist in every cell
+    assert len(cells) == 2 * len(names)  # rest and still, both exist in every cell
     assert len(rows) == 2 * 16 * 2
 
 
