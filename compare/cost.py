@@ -262,7 +262,8 @@ def machine_scale() -> float:
     the rates were measured on: pymunk's `CALIBRATION` run's time here over its
     tabulated rate's (measured once a process, ~0.05 s; 1.0 where pymunk's run fails).
     The engines step in Python loops, so their rates scale together with the machine's
-    speed (2026-12-22: 3.2x on a 2-core machine where every estimate came out 3.2x short).
+    speed, if not all by the same factor (2026-12-22, a slower 2-core machine: a plan of
+    five engines took 3.2x its uncalibrated estimate, pymunk's calibration run 1.8x).
     """
     variant, friction, profile = CALIBRATION
     spec = next(s for s in load_suite(default_suite_path()).scenarios if s.name == "stick-slip")
