@@ -159,3 +159,24 @@ def assert_float32_settings_reach(
     assert scaled.meta["settings"]["solreffriction_timeconst"] == float(np.float32(3.0 * dt))
     assert not np.array_equal(changed_run.x, default.x)
     assert not np.array_equal(scaled.x, default.x)
+
+
+def batch_states(
+    cells: list[tuple[float, float, tuple[float, float] | None]], eta: float
+) -> list[tuple[Scenario, float | None, float | None]]:
+    """The (scenario, x0, v0) of each (Omega, alpha, start) of ``cells`` at ``eta``: start
+    (x0 / x_s, v0 / (x_s omega_n)), or None for relative rest -- a batch test's states."""
+    states: list[tuple[Scenario, float | None, float | None]] = []
+    for omega, alpha, start in cells:
+        s = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=eta)
+        if start is None:
+            states.append((s, None, None))
+        else:
+            states.append((s, start[0] * s.x_s, start[1] * s.x_s * s.omega_n))
+    return states
+
+
+def assert_same_samples(batched: Trajectory, alone: Trajectory) -> None:
+    """A batched run's samples are its run alone's, bit for bit."""
+    for name in ("t", "x", "v", "x_b", "v_b", "friction"):
+        np.testing.assert_array_equal(getattr(batched, name), getattr(alone, name), err_msg=name)

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import functools
 
-import numpy as np
 import pandas as pd
 import pytest
+from engine_cases import assert_same_samples, batch_states
 
 from compare.atlas.cells import EngineRun, engine_rows, engine_strip_rows
 from engines.mjwarp_adapter import MujocoWarp
-from reference import Scenario, Trajectory
+from reference import Trajectory
 
 DT = 1e-5
 ENGINE = MujocoWarp()
@@ -42,18 +42,7 @@ CELLS = [
 STEPS = 2000
 
 
-def _states() -> list[tuple[Scenario, float | None, float | None]]:
-    states: list[tuple[Scenario, float | None, float | None]] = []
-    for omega, alpha, start in CELLS:
-        s = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=ETA)
-        if start is None:
-            states.append((s, None, None))
-        else:
-            states.append((s, start[0] * s.x_s, start[1] * s.x_s * s.omega_n))
-    return states
-
-
-STATES = _states()
+STATES = batch_states(CELLS, ETA)
 
 
 @functools.cache
@@ -63,11 +52,6 @@ def _alone(index: int, friction: str, steps: int, record_every: int = 1) -> Traj
     return ENGINE.simulate(
         s, t_end=steps * DT, dt=DT, x0=x0, v0=v0, friction=friction, record_every=record_every
     )
-
-
-def _assert_same_samples(batched: Trajectory, alone: Trajectory) -> None:
-    for name in ("t", "x", "v", "x_b", "v_b", "friction"):
-        np.testing.assert_array_equal(getattr(batched, name), getattr(alone, name), err_msg=name)
 
 
 @pytest.mark.slow
@@ -89,7 +73,7 @@ def test_a_batch_is_its_runs_one_at_a_time(friction: str, steps: int, record_eve
     for k, traj in enumerate(batched):
         alone = _alone(k, friction, steps, record_every)
         assert traj.ok and alone.ok
-        _assert_same_samples(traj, alone)
+        assert_same_samples(traj, alone)
         assert len(traj) == steps // record_every + 1
         assert traj.run.steps == alone.run.steps == steps
         assert traj.meta["batch"] == len(STATES) and "batch" not in alone.meta
@@ -116,7 +100,7 @@ def test_a_run_that_diverges_fails_alone() -> None:
     assert [traj.ok for traj in batched] == [False, True, True]
     assert batched[0].message == "non-finite state (diverged)"
     for k, traj in enumerate(batched[1:]):
-        _assert_same_samples(traj, _alone(k, "switch", STEPS, 1))
+        assert_same_samples(traj, _alone(k, "switch", STEPS, 1))
 
 
 @pytest.mark.slow

@@ -9,8 +9,8 @@ kind once, ~15-40 s each on the shared machine.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
+from engine_cases import assert_same_samples, batch_states
 
 from engines.mjx_adapter import MjxEngine
 from reference import Scenario, Trajectory
@@ -34,18 +34,7 @@ CELLS = [
 STEPS = 1000
 
 
-def _states() -> list[tuple[Scenario, float | None, float | None]]:
-    states: list[tuple[Scenario, float | None, float | None]] = []
-    for omega, alpha, start in CELLS:
-        s = Scenario.from_dimensionless(alpha=alpha, Omega=omega, eta=ETA)
-        if start is None:
-            states.append((s, None, None))
-        else:
-            states.append((s, start[0] * s.x_s, start[1] * s.x_s * s.omega_n))
-    return states
-
-
-STATES = _states()
+STATES = batch_states(CELLS, ETA)
 
 
 def _alone(
@@ -55,11 +44,6 @@ def _alone(
     return ENGINE.simulate(
         s, t_end=STEPS * DT, dt=DT, x0=x0, v0=v0, friction=friction, record_every=record_every
     )
-
-
-def _assert_same_samples(batched: Trajectory, alone: Trajectory) -> None:
-    for name in ("t", "x", "v", "x_b", "v_b", "friction"):
-        np.testing.assert_array_equal(getattr(batched, name), getattr(alone, name), err_msg=name)
 
 
 @pytest.mark.parametrize(("friction", "record_every"), [("switch", 1), ("kinetic", 4)])
@@ -75,7 +59,7 @@ def test_a_batch_is_its_runs_one_at_a_time(friction: str, record_every: int) -> 
     for state, traj in zip(STATES, batched, strict=True):
         alone = _alone(state, friction, record_every)
         assert traj.ok and alone.ok
-        _assert_same_samples(traj, alone)
+        assert_same_samples(traj, alone)
         assert len(traj) == STEPS // record_every + 1
         assert traj.run.steps == alone.run.steps == STEPS
         assert traj.meta["batch"] == len(STATES)
@@ -98,7 +82,7 @@ def test_a_run_that_diverges_fails_alone() -> None:
         batched[3].message == _alone(states[3], "switch").message == ("non-finite state (diverged)")
     )
     for state, traj in zip(states[:3], batched, strict=False):
-        _assert_same_samples(traj, _alone(state, "switch"))
+        assert_same_samples(traj, _alone(state, "switch"))
 
 
 def test_a_batch_needs_one_model() -> None:
