@@ -208,15 +208,16 @@ def print_atlas(summary: dict[str, Any]) -> None:
         "analytic regions of Fig. 4 (bist: bistable cells); states in the reference's "
         "regime (all; of those both settled)",
         box=box.SIMPLE_HEAD,
+        collapse_padding=True,
     )
-    table.add_column("source", overflow="fold", min_width=14)
+    table.add_column("source", overflow="fold", min_width=18)  # wraps after the variant
     for name in ("cells", "settled", "agree", "contra", "undec", "bist", "vs ref"):
         table.add_column(name, justify="right", no_wrap=True)
     for source, e in summary["sources"].items():
         v = e["verdicts"]
         agreement = e.get("agreement")
         table.add_row(
-            source, str(e["cells"]), f"{100 * e['settled_share']:.0f} %",
+            source.replace("_", " ", 1), str(e["cells"]), f"{100 * e['settled_share']:.0f} %",
             str(v.get("agrees", 0)), str(v.get("contradicts", 0)), str(v.get("undecided", 0)),
             str(sum(e["bistable_cells_by_region"].values())),
             "" if agreement is None else f"{100 * agreement:.0f}; "
