@@ -49,7 +49,7 @@ ENGINE_TOL = 1e-3
 #: settle within 2-4 periods, and a look at a short run costs little), then every
 #: `CHUNK_PERIODS` periods: a look rebuilds the whole run so far, so looking every period
 #: costs more than it saves (24 Omega x 6 alpha cells of the 24 x 24 atlas, pymunk and
-#: mujoco-joint: 313 s with a look every period, 238 s with these; README).
+#: mujoco-joint: 313 s with a look every period, 238 s with these, one after the other).
 FIRST_LOOKS = 10
 CHUNK_PERIODS = 5
 #: The out-of-reach stop (`_out_of_reach`): a state not yet settled is projected from
