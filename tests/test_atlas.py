@@ -428,27 +428,34 @@ def test_expand_refuses_a_repeated_step_or_variant():
 
 
 def test_the_agreement_figure_tells_a_slow_approach_from_a_wrong_regime(tmp_path):
-    """Three cells of one engine: its states settled in the reference's regime (green), in
-    another regime (red), or none settled within the horizon (pale blue: the reference
+    """Four cells of one engine: its states settled in the reference's regime (green), in
+    another regime (red), none settled within the horizon (pale blue: the reference
     shoots its orbits, an engine only follows its sections, so "not settled" is a slow
-    approach, not a wrong regime)."""
+    approach, not a wrong regime), or settled where the reference's did not (pale purple:
+    nothing to judge them by -- on the 24 x 24 atlas, stick-slips at Omega 0.31 whose
+    stick creeps by ~1e-4 x_s a period, painted red before). Without the red cell, no
+    red is drawn."""
     from matplotlib.colors import to_rgb
     from matplotlib.image import imread
 
-    from compare.atlas.figures import UNSETTLED_COLOUR, Frame, agreement_figure
+    from compare.atlas.figures import UNJUDGED_COLOUR, UNSETTLED_COLOUR, Frame, agreement_figure
 
-    regimes = {0: ("slide", "slide"), 1: ("slide", "stick"), 2: ("slide", "not settled")}
-    rows = pd.DataFrame(
-        [{"source": src, "i_omega": i, "i_alpha": 0, "state": "rest", "regime": reg}
-         for i, (ref, eng) in regimes.items()
-         for src, reg in (("reference", ref), ("engine", eng))]
-    )  # fmt: skip
-    agreement = engine_agreement(rows)
-    path = agreement_figure(agreement, Frame(0.85), Axis("Omega", 1.5, 2.5, 3),
-                            Axis("alpha", 5.0, 6.0, 1), tmp_path / "agreement.png")  # fmt: skip
-    pixels = imread(path)[..., :3].reshape(-1, 3)
+    regimes = {0: ("slide", "slide"), 1: ("slide", "stick"), 2: ("slide", "not settled"),
+               3: ("not settled", "stick-slip")}  # fmt: skip
 
-    def present(colour: str) -> bool:  # drawn over many pixels, PNG-exact to 1/255
+    def figure(cells: list[int]) -> np.ndarray:
+        rows = pd.DataFrame(
+            [{"source": src, "i_omega": i, "i_alpha": 0, "state": "rest", "regime": reg}
+             for i in cells for src, reg in zip(("reference", "engine"), regimes[i], strict=True)]
+        )  # fmt: skip
+        path = agreement_figure(engine_agreement(rows), Frame(0.85), Axis("Omega", 1.5, 3.0, 4),
+                                Axis("alpha", 5.0, 6.0, 1), tmp_path / "agreement.png")  # fmt: skip
+        return imread(path)[..., :3].reshape(-1, 3)
+
+    def present(pixels: np.ndarray, colour: str) -> bool:  # over many pixels, to 1/255
         return int((np.abs(pixels - to_rgb(colour)).max(axis=1) < 2 / 255).sum()) > 1000
 
-    assert present("#2ca02c") and present("#c44e52") and present(UNSETTLED_COLOUR)
+    every = figure([0, 1, 2, 3])
+    assert all(present(every, c) for c in ("#2ca02c", "#c44e52", UNSETTLED_COLOUR, UNJUDGED_COLOUR))
+    judged_right = figure([0, 2, 3])
+    assert present(judged_right, UNJUDGED_COLOUR) and not present(judged_right, "#c44e52")

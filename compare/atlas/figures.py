@@ -43,6 +43,10 @@ OUTCOMES: dict[str, str] = {
 OUTCOME_LABELS = {"": "none settled"}
 #: An engine's cell where none of its states settled within the horizon.
 UNSETTLED_COLOUR = "#c6dbef"
+#: An engine's cell where its states settled but the reference's did not: nothing to judge
+#: them by (e.g. a stick-slip whose stick creeps by ~1e-4 x_s a period, repeating within
+#: the engine tolerance long before it does within the reference's).
+UNJUDGED_COLOUR = "#bcbddc"
 
 
 def _edges(axis: Axis) -> NDArray[np.float64]:
@@ -176,23 +180,28 @@ def agreement_figure(
     agreement: pd.DataFrame, frame: Frame, omega: Axis, alpha: Axis, path: Path
 ) -> Path:
     """One panel per engine source: each cell coloured by the share of the initial states
-    the engine settled whose regime is the reference's (red: a wrong regime); cells where
-    the engine settled none within the horizon in pale blue (a slow approach, not a wrong
-    regime: the reference shoots its orbits, an engine only follows its sections), grey
-    where a run failed; f0 and g0 drawn over it, in ``frame``."""
+    both the engine and the reference settled where the engine's regime is the
+    reference's (red: a wrong regime); cells where the engine settled none within the
+    horizon in pale blue (a slow approach, not a wrong regime: the reference shoots its
+    orbits, an engine only follows its sections), where the reference settled none of
+    those the engine did in pale purple (nothing to judge them by), grey where a run
+    failed; f0 and g0 drawn over it, in ``frame``."""
     sources = sorted(agreement["source"].unique())
     settled = agreement["regime"].isin(SETTLED)
+    judged = settled & agreement["reference_regime"].isin(SETTLED)
     per_cell = (
         agreement.assign(
             _failed=agreement["regime"] == "failed",
             _settled=settled,
-            _agrees=agreement["agrees"].where(settled),
+            _agrees=agreement["agrees"].where(judged),
         )
         .groupby(["source", "i_omega", "i_alpha"], observed=True)
         .agg(share=("_agrees", "mean"), failed=("_failed", "any"), any_settled=("_settled", "any"))
         .reset_index()
     )
     per_cell["unsettled"] = (~per_cell["any_settled"] & ~per_cell["failed"]).astype(float)
+    unjudged = per_cell["any_settled"] & per_cell["share"].isna() & ~per_cell["failed"]
+    per_cell["unjudged"] = unjudged.astype(float)
     per_cell.loc[per_cell["failed"], "share"] = np.nan
     cols = min(len(sources), 3)
     rows = -(-len(sources) // cols)
@@ -201,6 +210,7 @@ def agreement_figure(
         bad="#7f7f7f"
     )
     pale = ListedColormap([UNSETTLED_COLOUR])
+    lavender = ListedColormap([UNJUDGED_COLOUR])
     mesh = None
     for k, source in enumerate(sources):
         ax = fig.add_subplot(rows, cols, k + 1)
@@ -210,19 +220,22 @@ def agreement_figure(
         mesh = ax.pcolormesh(x, y, image, cmap=cmap, vmin=0, vmax=1)
         unsettled = np.ma.masked_not_equal(_grid(one, "unsettled", omega, alpha), 1.0)
         ax.pcolormesh(x, y, unsettled, cmap=pale, vmin=0, vmax=1)
+        unjudged_cells = np.ma.masked_not_equal(_grid(one, "unjudged", omega, alpha), 1.0)
+        ax.pcolormesh(x, y, unjudged_cells, cmap=lavender, vmin=0, vmax=1)
         _curves(ax, frame, omega, alpha)
-        mine = agreement[agreement["source"] == source]
-        mine_settled = mine[mine["regime"].isin(SETTLED)]
-        agree = 100 * mine_settled["agrees"].mean() if len(mine_settled) else float("nan")
-        waiting = 100 * (mine["regime"] == "not settled").mean()
-        ax.set_title(f"{source}\n{agree:.1f} % of its settled states agree; "
+        mine = agreement[(agreement["source"] == source) & judged]
+        agree = 100 * mine["agrees"].mean() if len(mine) else float("nan")
+        regimes = agreement.loc[agreement["source"] == source, "regime"]
+        waiting = 100 * (regimes == "not settled").mean()
+        ax.set_title(f"{source}\n{agree:.1f} % of the states both settled agree; "
                      f"{waiting:.1f} % not settled", fontsize=8)  # fmt: skip
         if k == 0:
             lines, labels = ax.get_legend_handles_labels()
-            patch = Patch(color=UNSETTLED_COLOUR, label="no state settled")
-            ax.legend(handles=[*lines, patch], labels=[*labels, patch.get_label()],
-                      fontsize=6, loc="upper right")  # fmt: skip
+            patches = [Patch(color=UNSETTLED_COLOUR, label="no state settled"),
+                       Patch(color=UNJUDGED_COLOUR, label="reference not settled")]  # fmt: skip
+            names = [*labels, *(patch.get_label() for patch in patches)]
+            ax.legend(handles=[*lines, *patches], labels=names, fontsize=6, loc="upper right")
     if mesh is not None:
-        fig.colorbar(mesh, ax=fig.axes, label="settled states in the reference regime")
+        fig.colorbar(mesh, ax=fig.axes, label="states both settled: in the reference's regime")
     fig.suptitle(f"Engine regimes against the exact reference, eta = {frame.eta:g}", fontsize=10)
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
