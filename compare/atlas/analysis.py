@@ -199,14 +199,17 @@ def sliding_families(rows: pd.DataFrame) -> list[dict[str, Any]]:
 def engine_agreement(rows: pd.DataFrame) -> pd.DataFrame:
     """Every engine row beside the reference row of the same cell and initial state.
 
-    Returns the engine rows with ``reference_regime`` and ``agrees`` (the same label)
-    added; states the reference did not run are dropped.
+    Returns the engine rows with ``reference_regime``, ``agrees`` (the same label) and
+    ``both_settled`` (the engine and the reference settled: where a difference is a wrong
+    regime, not a slower or faster approach) added; states the reference did not run are
+    dropped.
     """
     ref = rows[rows["source"] == REFERENCE][["i_omega", "i_alpha", "state", "regime"]]
     ref = ref.rename(columns={"regime": "reference_regime"})
     runs = rows[rows["source"] != REFERENCE]
     both = runs.merge(ref, on=["i_omega", "i_alpha", "state"], how="inner")
     both["agrees"] = both["regime"] == both["reference_regime"]
+    both["both_settled"] = both["regime"].isin(SETTLED) & both["reference_regime"].isin(SETTLED)
     return both
 
 
@@ -258,7 +261,7 @@ def summarize_atlas(rows: pd.DataFrame) -> dict[str, Any]:
             both = agreement[agreement["source"] == source]
             matrix = confusion(agreement, str(source))
             entry["agreement"] = float(both["agrees"].mean()) if len(both) else float("nan")
-            settled = both[both["regime"].isin(SETTLED) & both["reference_regime"].isin(SETTLED)]
+            settled = both[both["both_settled"]]
             entry["both_settled"] = len(settled)
             entry["agreement_when_both_settled"] = (
                 float(settled["agrees"].mean()) if len(settled) else float("nan")

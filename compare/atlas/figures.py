@@ -188,12 +188,11 @@ def agreement_figure(
     failed; f0 and g0 drawn over it, in ``frame``."""
     sources = sorted(agreement["source"].unique())
     settled = agreement["regime"].isin(SETTLED)
-    judged = settled & agreement["reference_regime"].isin(SETTLED)
     per_cell = (
         agreement.assign(
             _failed=agreement["regime"] == "failed",
             _settled=settled,
-            _agrees=agreement["agrees"].where(judged),
+            _agrees=agreement["agrees"].where(agreement["both_settled"]),
         )
         .groupby(["source", "i_omega", "i_alpha"], observed=True)
         .agg(share=("_agrees", "mean"), failed=("_failed", "any"), any_settled=("_settled", "any"))
@@ -209,8 +208,8 @@ def agreement_figure(
     cmap = ListedColormap(["#c44e52", "#e5ae38", "#f2e35c", "#8fd175", "#2ca02c"]).with_extremes(
         bad="#7f7f7f"
     )
-    pale = ListedColormap([UNSETTLED_COLOUR])
-    lavender = ListedColormap([UNJUDGED_COLOUR])
+    overlays = {"unsettled": (UNSETTLED_COLOUR, "no state settled"),
+                "unjudged": (UNJUDGED_COLOUR, "reference not settled")}  # fmt: skip
     mesh = None
     for k, source in enumerate(sources):
         ax = fig.add_subplot(rows, cols, k + 1)
@@ -218,21 +217,19 @@ def agreement_figure(
         image = _grid(one, "share", omega, alpha)
         x, y = frame.x(_edges(omega)), frame.y(_edges(alpha))
         mesh = ax.pcolormesh(x, y, image, cmap=cmap, vmin=0, vmax=1)
-        unsettled = np.ma.masked_not_equal(_grid(one, "unsettled", omega, alpha), 1.0)
-        ax.pcolormesh(x, y, unsettled, cmap=pale, vmin=0, vmax=1)
-        unjudged_cells = np.ma.masked_not_equal(_grid(one, "unjudged", omega, alpha), 1.0)
-        ax.pcolormesh(x, y, unjudged_cells, cmap=lavender, vmin=0, vmax=1)
+        for column, (colour, _) in overlays.items():
+            marked = np.ma.masked_not_equal(_grid(one, column, omega, alpha), 1.0)
+            ax.pcolormesh(x, y, marked, cmap=ListedColormap([colour]), vmin=0, vmax=1)
         _curves(ax, frame, omega, alpha)
-        mine = agreement[(agreement["source"] == source) & judged]
-        agree = 100 * mine["agrees"].mean() if len(mine) else float("nan")
-        regimes = agreement.loc[agreement["source"] == source, "regime"]
-        waiting = 100 * (regimes == "not settled").mean()
+        mine = agreement[agreement["source"] == source]
+        judged_here = mine.loc[mine["both_settled"], "agrees"]
+        agree = 100 * judged_here.mean() if len(judged_here) else float("nan")
+        waiting = 100 * (mine["regime"] == "not settled").mean()
         ax.set_title(f"{source}\n{agree:.1f} % of the states both settled agree; "
                      f"{waiting:.1f} % not settled", fontsize=8)  # fmt: skip
         if k == 0:
             lines, labels = ax.get_legend_handles_labels()
-            patches = [Patch(color=UNSETTLED_COLOUR, label="no state settled"),
-                       Patch(color=UNJUDGED_COLOUR, label="reference not settled")]  # fmt: skip
+            patches = [Patch(color=colour, label=label) for colour, label in overlays.values()]
             names = [*labels, *(patch.get_label() for patch in patches)]
             ax.legend(handles=[*lines, *patches], labels=names, fontsize=6, loc="upper right")
     if mesh is not None:
