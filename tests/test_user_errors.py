@@ -372,10 +372,14 @@ def test_ten_thousand_scenarios_are_refused_with_the_estimate(tmp_path: Path) ->
 
 @pytest.mark.skipif(not REGISTRY["drake-continuous"].available(), reason="drake not installed")
 def test_compare_is_refused_above_the_limit(tmp_path: Path) -> None:
-    """drake-continuous (~530 s of compute a simulated second) for 96 s at two steps."""
+    """drake-continuous (~530 s of compute a simulated second, whatever the step) for 96 s
+    at eight steps: ~110 h on the machine the rates were measured on, above the limit on
+    one 4x faster (at two steps, ~28 h: a machine 1.5x faster estimated 19 h and started
+    the job)."""
+    dts = [part for k in range(1, 9) for part in ("--dt", f"{k}e-5")]
     code, _, stderr = invoke("compare", *flags(GROUPS, periods="4000"), "--engines",
-                             "drake-continuous", "--dt", "1e-5", "--dt", "2e-5", "--workers",
-                             "2", "--out", str(tmp_path / "o"))  # fmt: skip
+                             "drake-continuous", *dts, "--workers", "2", "--out",
+                             str(tmp_path / "o"))  # fmt: skip
     assert "above the limit of 24 h" in one_line(code, stderr)
     assert not (tmp_path / "o").exists()
 
