@@ -18,6 +18,7 @@ from compare.atlas.cells import (
     initial_state,
     reference_rows,
 )
+from compare.atlas.engine_orbits import engine_sections
 from compare.atlas.engine_states import (
     CHUNK_PERIODS,
     ENGINE_TOL,
@@ -25,7 +26,6 @@ from compare.atlas.engine_states import (
     REACH_MARGIN,
     REACH_WINDOW,
     engine_long_term,
-    engine_sections,
     engine_state,
     look_periods,
 )
@@ -203,35 +203,40 @@ def test_a_skipped_look_is_one_that_does_not_settle(omega, alpha, state):
 
 
 def test_engine_state_that_never_settles_runs_the_horizon():
-    """A slide from rest at Omega 2.5, alpha 15 approaches its cycle too slowly for the
-    engine's sections to settle in 17 periods (a horizon off the look grid, shorter than
-    the out-of-reach stop's window: 10 periods at 8 period multiples): it runs exactly 17,
-    the row says so."""
+    """A stick-slip transient (24 x 24 atlas at eta 0.85: Omega 1.08, alpha 7.0, ``still``)
+    that settles by repeat only at period 25 -- a motion that sticks is never shot -- does
+    not settle within a horizon of 17 periods (off the look grid,
+    shorter than the out-of-reach stop's window: 10 periods at 8 period multiples): it
+    runs exactly 17, the row says so; over 50 it settles on the reference's regime."""
+    omega = Axis("Omega", 0.05, 3.0, 24).values()[8]
+    alpha = Axis("alpha", 0.1, 20.0, 24).values()[8]
+    cell = (0, 0, omega, alpha)
     run = EngineRun("pymunk", "switch")
     periods = FIRST_LOOKS + CHUNK_PERIODS + 2
-    rows = engine_rows(run, 0.85, (0, 0, 2.5, 15.0), periods=periods, states=("rest",))
+    rows = engine_rows(run, 0.85, cell, periods=periods, states=("still",))
     assert (rows[0]["regime"], rows[0]["periods_run"]) == ("not settled", periods)
-    ref = reference_rows(0.85, [(0, 0, 2.5, 15.0)], periods=periods, states=("rest",))
-    # the reference does not wait: it shoots the slide's orbit (region 2) within the horizon
-    assert ref[0]["regime"] == "slide" and ref[0]["periods_run"] < periods
+    rows = engine_rows(run, 0.85, cell, periods=50, states=("still",))
+    ref = reference_rows(0.85, [cell], periods=50, states=("still",))
+    assert rows[0]["regime"] == ref[0]["regime"] == "stick-slip"
+    assert rows[0]["settled_by"] == "repeat" and periods < rows[0]["periods_run"] < 50
 
 
 @pytest.mark.parametrize("engine", ["pymunk", "mujoco-joint"])
-def test_a_state_out_of_reach_stops_as_its_horizon_would_end(engine):
-    """The same slide over 50 periods: at its first look past the window (period 20) its
-    sections are still shrinking, thousands of tolerances off, and stop "not settled"; run
-    the whole horizon, it is "not settled" too, and at period 50 its distance at every
-    period multiple is still above the margin the stop projected (measured: 85 tolerances
-    at p = 5, 1,470-2,260 at the others)."""
+def test_a_slow_approach_is_out_of_reach_as_its_horizon_would_end(engine):
+    """The out-of-reach rule on a real slide's sections (Omega 2.5, alpha 15, eta 0.85,
+    from rest, run 50 periods): at period 20, its first look past the window, the sections
+    are still shrinking, thousands of tolerances off, and out of reach of settling by
+    period 50; at period 50 their distance at every period multiple is indeed still above
+    the margin the rule projected (measured: 85 tolerances at p = 5, 1,470-2,260 at the
+    others). (The early stop shoots this slide's orbit before: test_engine_orbits.py.)"""
     run = EngineRun(engine, "switch")
     s = Scenario.from_dimensionless(alpha=15.0, Omega=2.5, eta=0.85)
     x0, v0 = initial_state(s, "rest")  # type: ignore[misc]
-    early, _, ran = engine_state(run, s, x0, v0, periods=50)
-    assert early is not None and early.regime == "not settled"
-    assert ran == min(k for k in look_periods(50) if k >= REACH_WINDOW + 8)
-    full, _, _ = engine_state(run, s, x0, v0, periods=50, early_stop=False)
-    assert full is not None and full.regime == "not settled"
-    sec = full.sections
+    sec = engine_sections(run.simulate(s, t_end=50 * s.period_b, x0=x0, v0=v0))
+    first = min(k for k in look_periods(50) if k >= REACH_WINDOW + 8)
+    reach = engine_states._out_of_reach
+    assert reach(s, sec[: first + 1], 50, 8)
+    assert not any(reach(s, sec[: k + 1], 50, 8) for k in range(REACH_WINDOW + 8))  # too soon
     off = np.abs(sec[50] - sec[50 - np.arange(1, 9)]).sum(axis=1) / (ENGINE_TOL * (1 + s.alpha))
     assert np.all(off > REACH_MARGIN)
 

@@ -79,12 +79,15 @@ def test_two_suites_started_together_into_one_out(tmp_path):
 
 def test_a_sweep_and_its_resume_at_the_same_time(tmp_path):
     """A --resume of a sweep that is still running is refused while it runs (before: both
-    ran, writing the same tasks). The first sweep is made long (36 cells of 600 periods,
-    minutes of work) and Ctrl-C'd once the refusal is seen: a short one could finish between
-    its first cell and the --resume (seen in CI: the --resume then found all 12 tasks done)."""
+    ran, writing the same tasks). The first sweep is made long (36 cells of 600 periods
+    without early stop, minutes of work) and Ctrl-C'd once the refusal is seen: a short one
+    could finish between its first cell and the --resume (seen in CI: the --resume then
+    found all 12 tasks done; with the early stop's shooting these cells settle in a few
+    periods)."""
     out = tmp_path / "atlas"
     args = ("--eta", "0.85", "--omega", "0.5:1.5:6", "--alpha", "0.5:4:6", "--engines",
-            "pymunk", "--periods", "600", "--states", "rest,still", "--workers", "1")  # fmt: skip
+            "pymunk", "--periods", "600", "--no-early-stop", "--states", "rest,still",
+            "--workers", "1")  # fmt: skip
     first = subprocess.Popen(_cli(*args, "--out", str(out)), stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
     try:

@@ -5,13 +5,14 @@ reach of settling within the horizon.
 An engine state runs in chunks of surface periods (a resumable `engines.Run`, each chunk
 continuing from the engine's own state: every period for the first `FIRST_LOOKS`, then
 `CHUNK_PERIODS` at a time) and is looked at after each: it stops at the second look in a
-row whose sections have settled on the same regime and period
-(`engine_state`). A state whose sections are still far from repeating at every period
-multiple, and not closing in fast enough to repeat within the horizon even at twice
-their recent rate (`_out_of_reach`), stops "not settled" as its whole horizon would
-have ended. Otherwise it runs the whole horizon. The states of a batch
-(`engines.Engine.batched`) are looked at and stopped by the same rule
-(`engine_batch_states`).
+row whose sections have settled on the same regime and period, or at a look from
+`FIRST_SHOT` periods on where shooting on the engine's own map finds the sliding orbit
+it closes in on (`engine_shot`), as the reference settles by shooting (`engine_state`).
+A state whose sections are still far from repeating at every period multiple, and not
+closing in fast enough to repeat within the horizon even at twice their recent rate
+(`_out_of_reach`), stops "not settled" as its whole horizon would have ended. Otherwise
+it runs the whole horizon. The states of a batch (`engines.Engine.batched`) are looked
+at and stopped by the same rule (`engine_batch_states`).
 """
 
 from __future__ import annotations
@@ -19,22 +20,24 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from reference import STICK, Scenario, Trajectory
+from reference import Scenario, Trajectory
 from reference.longterm import LongTerm, classify_sections
 
 from ..engine_runs import EngineRun
-from ..events import segment
+from .engine_orbits import FIT_PAIRS, engine_sections, period_events, shoot_slide
 
 __all__ = [
     "CHUNK_PERIODS",
     "ENGINE_TOL",
     "FIRST_LOOKS",
+    "FIRST_SHOT",
     "REACH_MARGIN",
     "REACH_SPEEDUP",
     "REACH_WINDOW",
+    "SHOT_SPACING",
     "engine_batch_states",
     "engine_long_term",
-    "engine_sections",
+    "engine_shot",
     "engine_state",
     "look_periods",
 ]
@@ -66,28 +69,11 @@ REACH_SPEEDUP = 2.0
 #: within one, a contraction with ratio r within (1 - r) / r of one, at most 10 for any
 #: r >= 1/11 (a faster contraction projects far below the margin).
 REACH_MARGIN = 10.0
-
-
-def engine_sections(traj: Trajectory) -> NDArray[np.float64]:
-    """The Poincare sections of an engine run: its dimensionless (x / x_s, x' / (x_s
-    omega)) at t = k T_b for every whole surface period k = 0..n it spans, interpolated
-    linearly between samples (O(dt^2) for x).
-
-    Raises
-    ------
-    ValueError
-        When the run spans less than one surface period.
-    """
-    s = traj.scenario
-    period = s.period_b
-    n = int(np.floor(traj.t[-1] / period + 1e-9))
-    if n < 1:
-        raise ValueError(f"traj must span at least one surface period, got {traj.t[-1]:.3g} s")
-    times = period * np.arange(n + 1)
-    return np.column_stack(
-        [np.interp(times, traj.t, traj.x) / s.x_s,
-         np.interp(times, traj.t, traj.v) / (s.x_s * s.omega_n)]
-    )  # fmt: skip
+#: Shooting (`engine_shot`): the first look that shoots, and the factor between the run
+#: lengths of shooting looks (as the reference spaces its shots: each costs a few maps,
+#: and a slide's transient takes a few periods to close in linearly).
+FIRST_SHOT = 5
+SHOT_SPACING = 1.5
 
 
 def _may_have_settled(scenario: Scenario, sections: NDArray[np.float64], max_multiple: int) -> bool:
@@ -133,32 +119,65 @@ def engine_long_term(traj: Trajectory, *, max_multiple: int = 8) -> LongTerm:
     """The long-term regime of an engine run, by the reference's Poincare classifier.
 
     Sections are the run's (x, v) at t = k T_b, interpolated linearly between samples
-    (O(dt^2) for x); stick time per period is the share of its samples that the
-    segmentation (`compare.events.segment`) calls sticking, so a period stuck throughout
-    counts exactly one period; sticks begun and reversals (a slide sample followed by one
-    of the opposite direction) are counted per period from the same segmentation.
-    Tolerances are `ENGINE_TOL`.
+    (O(dt^2) for x); stick time, sticks begun and reversals per period are counted from
+    the run's segmentation (`period_events`). Tolerances are `ENGINE_TOL`.
+    """
+    sections = engine_sections(traj)
+    events = period_events(traj, len(sections) - 1)
+    return classify_sections(
+        traj.scenario, sections, events.stick_time, events.stick_starts,
+        reversals=events.reversals, max_multiple=max_multiple, tol=ENGINE_TOL,
+        tol_extrap=ENGINE_TOL,
+    )  # fmt: skip
+
+
+def engine_shot(run: EngineRun, traj: Trajectory, *, max_multiple: int = 8) -> LongTerm | None:
+    """The sliding orbit an engine run has settled onto, by shooting on the engine's own
+    map (`engine_orbits.shoot_slide`), or None.
+
+    Decided as the reference decides a shot (`reference.longterm.long_term`): for a
+    stride q of 1 and of the period multiple at which the last section comes back
+    closest, where the last 2q periods slid throughout with the same reversals at stride
+    q, an orbit of q periods is shot from the sections; the run has settled onto it when
+    it is stable by its multipliers, slides with the reversals of the run's last q
+    periods, and the last section is closer to it than the first of those the shot was
+    fitted to, (`FIT_PAIRS` + 1) q periods before (or within `ENGINE_TOL`): a spiral onto
+    the orbit comes closer over a turn, not at every period.
     """
     s = traj.scenario
-    period = s.period_b
+    tol = ENGINE_TOL * (1.0 + s.alpha)
     sections = engine_sections(traj)
     n = len(sections) - 1
-    codes = segment(traj).codes.astype(np.int64)
-    stuck = codes == STICK
-    which = np.minimum((traj.t / period + 1e-9).astype(np.int64), n)  # period of each sample
+    events = period_events(traj, n)
 
-    def per_period(at: NDArray[np.intp]) -> NDArray[np.int64]:
-        return np.bincount(which[at], minlength=n + 1)[:n]
+    def slides_alike(q: int) -> bool:
+        last = slice(n - 2 * q, n)
+        turns = events.reversals
+        return (
+            n >= 2 * q
+            and not events.stick_time[last].any()
+            and bool(np.all(turns[n - q : n] == turns[n - 2 * q : n - q]))
+        )
 
-    samples = np.bincount(which, minlength=n + 1)[:n]
-    stick_samples = np.bincount(which, weights=stuck, minlength=n + 1)[:n]
-    stick_time = stick_samples / np.maximum(samples, 1) * (2.0 * np.pi / s.Omega)
-    stick_starts = per_period(np.flatnonzero(stuck[1:] & ~stuck[:-1]) + 1)
-    reversals = per_period(np.flatnonzero(codes[1:] * codes[:-1] == -1) + 1)  # slide to slide
-    return classify_sections(
-        s, sections, stick_time, stick_starts, reversals=reversals,
-        max_multiple=max_multiple, tol=ENGINE_TOL, tol_extrap=ENGINE_TOL,
-    )  # fmt: skip
+    def comes_back(q: int) -> float:
+        return float(np.abs(sections[n] - sections[n - q]).sum())
+
+    longer = [q for q in range(2, max_multiple + 1) if slides_alike(q)]
+    strides = [1] * slides_alike(1) + sorted(longer, key=comes_back)[:1]
+    window = FIT_PAIRS + 1
+    for q in strides:
+        orbit = shoot_slide(run, s, sections, n, q, tol)
+        if orbit is None or not orbit.stable or orbit.regime != "slide":
+            continue
+        p = orbit.period_multiple
+        if orbit.events["reversal"] * (q // p) != events.reversals[n - q : n].sum():
+            continue
+        on = np.array([orbit.xi, orbit.v])
+        d_now, d_before = (float(np.abs(sections[k] - on).sum()) for k in (n, n - window * q))
+        if d_now < d_before or d_now <= tol:
+            return LongTerm("slide", p, n, 0.0, "shooting", orbit.reversals_per_period,
+                            sections, orbit)  # fmt: skip
+    return None
 
 
 class _StateLooks:
@@ -167,11 +186,20 @@ class _StateLooks:
     state run alone and for the states of a batch (`engine_batch_states`)."""
 
     def __init__(
-        self, scenario: Scenario, *, periods: int, max_multiple: int, early_stop: bool
+        self,
+        run: EngineRun,
+        scenario: Scenario,
+        *,
+        periods: int,
+        max_multiple: int,
+        early_stop: bool,
     ) -> None:
-        self.scenario, self.periods, self.max_multiple = scenario, periods, max_multiple
+        self.run, self.scenario = run, scenario
+        self.periods, self.max_multiple = periods, max_multiple
         #: The run lengths [surface periods] at which the state is looked at.
         self.looks = look_periods(periods) if early_stop else [periods]
+        #: The first run length at which a look may shoot (`shoot`).
+        self.next_shot = FIRST_SHOT
         #: What the previous look settled on, if it did.
         self.named: tuple[str, int] | None = None
         #: The state's (long-term regime, engine message, periods run) once it stopped.
@@ -187,17 +215,32 @@ class _StateLooks:
             sections = engine_sections(traj)
             if not _may_have_settled(self.scenario, sections, self.max_multiple):
                 self.named = None
-                if not _out_of_reach(self.scenario, sections, self.periods, self.max_multiple):
+                shot = self.shoot(traj, ran)
+                if shot is None and not _out_of_reach(
+                    self.scenario, sections, self.periods, self.max_multiple
+                ):
                     return False
-                self.result = engine_long_term(traj, max_multiple=self.max_multiple), "", ran
+                lt = shot or engine_long_term(traj, max_multiple=self.max_multiple)
+                self.result = lt, "", ran
                 return True
         lt = engine_long_term(traj, max_multiple=self.max_multiple)
+        if lt.regime == "not settled" and (shot := self.shoot(traj, ran)) is not None:
+            self.result = shot, "", ran
+            return True
         settled = (lt.regime, lt.period_multiple) if lt.regime != "not settled" else None
         if ran == self.periods or (settled is not None and settled == self.named):
             self.result = lt, "", ran
             return True
         self.named = settled
         return False
+
+    def shoot(self, traj: Trajectory, ran: int) -> LongTerm | None:
+        """`engine_shot` of the run so far, at the looks from `FIRST_SHOT` periods on
+        spaced by `SHOT_SPACING`, and at the last; None at the others."""
+        if ran < self.next_shot and ran < self.periods:
+            return None
+        self.next_shot = max(ran + 1, int(SHOT_SPACING * ran))
+        return engine_shot(self.run, traj, max_multiple=self.max_multiple)
 
     def see_or_fail(self, traj: Trajectory, ran: int) -> bool:
         """`see`, where a look that raises stops the state with the error (as
@@ -237,13 +280,18 @@ def engine_state(
     periods, as for a one-shot run of that length. One look is not enough: sections can
     repeat within `ENGINE_TOL` for a period of a transient (Omega 0.948, alpha 9.62, eta
     0.85, ``stretched``: a stick-slip "cycle" at period 15, a stick from period 16 on, in
-    pymunk and mujoco-joint alike). It also stops, "not settled", at a look where the
-    sections are out of reach of settling by ``periods`` (`_out_of_reach`); a state that
-    does neither runs all ``periods``. A look whose sections alone cannot have settled
-    (`_may_have_settled`) skips the classification.
-    Without ``early_stop``, it runs all ``periods`` and is classified once.
+    pymunk and mujoco-joint alike). A look that has not settled shoots (`engine_shot`, at
+    the looks of `_StateLooks.shoot`): a shot that finds the orbit stops the state at
+    once, settled by shooting -- the engine itself has repeated the orbit. It also stops,
+    "not settled", at a look where the sections are out of reach of settling by
+    ``periods`` (`_out_of_reach`); a state that does none of these runs all ``periods``. A
+    look whose sections alone cannot have settled (`_may_have_settled`) skips the
+    classification. Without ``early_stop``, it runs all ``periods`` and is looked at once
+    (classified, and shot if not settled).
     """
-    state = _StateLooks(scenario, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
+    state = _StateLooks(
+        run, scenario, periods=periods, max_multiple=max_multiple, early_stop=early_stop
+    )
     with run.start(scenario, x0=x0, v0=v0) as engine_run:
         for ran in state.looks:
             if state.see(engine_run.advance(ran * scenario.period_b), ran):
@@ -281,7 +329,7 @@ def engine_batch_states(
             f"{sorted({s.period_b for s, _, _ in states})} s"
         )
     looked = [
-        _StateLooks(s, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
+        _StateLooks(run, s, periods=periods, max_multiple=max_multiple, early_stop=early_stop)
         for s, _, _ in states
     ]
     with run.start_batch(states) as batch:

@@ -33,6 +33,7 @@ from ..atlas.cells import INITIAL_STATES, Axis
 from ..atlas.engine_states import (
     CHUNK_PERIODS,
     FIRST_LOOKS,
+    FIRST_SHOT,
     REACH_MARGIN,
     REACH_SPEEDUP,
     REACH_WINDOW,
@@ -859,8 +860,9 @@ def sweep_command(
             "--no-early-stop",
             help="Run every engine state all --periods (default: looked at every period up "
             f"to {FIRST_LOOKS}, then every {CHUNK_PERIODS}, a state stops once its sections "
-            "settle on the same regime at two looks in a row, or, not settled, once they "
-            "are out of reach of settling within --periods: "
+            "settle on the same regime at two looks in a row, once shooting on the engine's "
+            f"own map (from period {FIRST_SHOT}) finds the sliding orbit it closes in on, "
+            "or, not settled, once they are out of reach of settling within --periods: "
             f"still shrinking at every period multiple, but {REACH_MARGIN:g} tolerances off "
             f"at the horizon even at {REACH_SPEEDUP:g}x the rate of their last "
             f"{REACH_WINDOW} periods).",
