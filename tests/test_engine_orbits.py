@@ -89,10 +89,12 @@ def test_engines_shoot_the_slide_the_reference_settles_onto(engine):
 def test_a_shot_from_on_the_orbit_takes_the_jacobian_from_the_map():
     """Sections already on the orbit (a run from its section) differ by the engine's
     roughness only, so no secant fits them; the shot differences the map instead and
-    finds the same orbit. Measured finding: there the engine's map preserves area (its
-    Jacobian's determinant is 1 - 9e-6 at steps from 1e-4 to 0.16), so its multipliers
-    have modulus ~1 -- an engine's slide is neutrally stable within tolerances of its
-    orbit, the exact one a focus (|mu| = 0.982)."""
+    finds the same orbit. Measured finding: differences at the map's step (1e-2 (1 + alpha))
+    read the free flow there (Jacobian determinant 1 - 9e-6, multipliers of modulus ~1,
+    for pymunk and mujoco-joint alike), because a perturbation that moves no reversal by a
+    time step leaves the engine's friction history unchanged; the exact orbit is a focus
+    (|mu| = 0.982), and an engine's saltation shows only at steps of ~1 x_s. So these
+    multipliers are the map's, not evidence of the orbit's stability."""
     run = EngineRun("pymunk", "switch")
     x0, v0 = initial_state(SLIDE, "rest")  # type: ignore[misc]
     lt, _, _ = engine_state(run, SLIDE, x0, v0, periods=50)

@@ -49,8 +49,11 @@ __all__ = [
 #: The difference step of `map_jacobian`, in units of (1 + alpha): an engine's map does
 #: not move for perturbations too small to shift a time-stepped reversal by a step (its
 #: multipliers measured at modulus 1.000 below ~1e-4 (1 + alpha), at dt = 1e-5 s and
-#: 1e-6 s alike); at this step they are those of the exact orbits to two digits (pymunk
-#: and mujoco-joint slides of the 24 x 24 atlas at eta 0.85: 0.64-0.98).
+#: 1e-6 s alike). At this step they were those of the exact orbits to two digits on 9
+#: slides of the 24 x 24 atlas at eta 0.85 (0.64-0.98, pymunk and mujoco-joint), but not
+#: everywhere: at Omega 2.5, alpha 15 they read 0.970 at period 100 of a run from rest and
+#: 0.99999 at period 250, the exact orbit's 0.982. Differences are the shot's fallback, and
+#: their multipliers no evidence of stability.
 ORBIT_STEP = 1e-2
 #: Pairs of successive differences the secant Jacobian is fitted to (least squares; two
 #: determine it, the third checks it): sections n, n - q, ..., n - (FIT_PAIRS + 1) q.
