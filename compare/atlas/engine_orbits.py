@@ -227,12 +227,15 @@ def shoot_slide(
     friction bound to compare with (eq. 15).
     """
     fit = secant_jacobian(sections, n, q)
+    start_mapped = None  # the map of the first s, where the differences already ran it
     if fit is not None and np.abs(np.linalg.eigvals(fit[0])).max() < 1.0:
         jac, s = fit
     else:
         s = sections[n]
-        mapped = engine_map(run, scenario, s, q)
-        found = None if mapped is None else map_jacobian(run, scenario, s, mapped[0][-1], q)
+        start_mapped = engine_map(run, scenario, s, q)
+        if start_mapped is None:
+            return None
+        found = map_jacobian(run, scenario, s, start_mapped[0][-1], q)
         if found is None:
             return None
         jac = found
@@ -242,7 +245,8 @@ def shoot_slide(
         return None
     previous = math.inf
     for _ in range(NEWTON_STEPS):
-        mapped = engine_map(run, scenario, s, q)
+        mapped = start_mapped if start_mapped is not None else engine_map(run, scenario, s, q)
+        start_mapped = None
         if mapped is None:
             return None
         images, traj = mapped
